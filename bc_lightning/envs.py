@@ -1,0 +1,229 @@
+"""The one Atari environment factory.
+
+Everything that plays a game (data generation, Algorithm-1 evaluation, player training and
+player scoring) builds its environments here:
+
+* :func:`make_env` builds one preprocessed game with exactly SB3's ``AtariWrapper`` defaults
+  (no-op reset, frame skip 4 with a max over the last two RGB frames, FIRE on reset, 84x84
+  grayscale with ``INTER_AREA``, optional terminal on life loss). Rewards come out raw; the sign
+  clip is applied by the caller so that both are kept.
+* :func:`make_sb3_vec_env` wraps N of those in an SB3 ``VecEnv`` + ``VecFrameStack(4)``, for PPO
+  training and full-game scoring.
+* :class:`AtariVecEnv` runs N of those in lockstep with our own agent-step protocol: random
+  initial actions, sticky actions on the *taken* action, a (4, 84, 84) uint8 frame stack with the
+  newest frame last and zeros after a reset, and one trajectory per episode.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from functools import partial
+
+import ale_py
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.atari_wrappers import AtariWrapper, EpisodicLifeEnv
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecFrameStack
+
+from bc_lightning.games import env_id, n_actions
+
+log = logging.getLogger(__name__)
+
+gym.register_envs(ale_py)
+
+FRAME_SHAPE = (84, 84)
+STACK = 4
+
+
+def make_env(game: str, *, terminal_on_life_loss: bool = True, clip_reward: bool = False) -> gym.Env:
+    """One preprocessed game, the same wrapper stack as SB3's ``make_atari_env``.
+
+    Observations are (84, 84, 1) uint8. ``clip_reward`` defaults to False because our own
+    loops record the raw reward and clip it themselves.
+    """
+    env = gym.make(env_id(game))
+    expected = n_actions(game)
+    if env.action_space.n != expected:
+        raise RuntimeError(
+            f"{env_id(game)} from ale-py has {env.action_space.n} actions, but the study expects "
+            f"{expected}. Check the installed ale-py version."
+        )
+    env = Monitor(env)
+    return AtariWrapper(env, terminal_on_life_loss=terminal_on_life_loss, clip_reward=clip_reward)
+
+
+def make_sb3_vec_env(
+    game: str,
+    n_envs: int,
+    seed: int,
+    *,
+    terminal_on_life_loss: bool = True,
+    clip_reward: bool = True,
+    subprocess: bool = False,
+) -> VecEnv:
+    """N games as an SB3 ``VecEnv`` with ``VecFrameStack(4)``: obs (N, 84, 84, 4) uint8.
+
+    Env ``i`` is seeded with ``seed + i`` at its first reset, as ``make_atari_env`` does.
+    """
+    thunks = [
+        partial(make_env, game, terminal_on_life_loss=terminal_on_life_loss, clip_reward=clip_reward)
+        for _ in range(n_envs)
+    ]
+    venv: VecEnv = SubprocVecEnv(thunks) if subprocess else DummyVecEnv(thunks)
+    venv.seed(seed)
+    return VecFrameStack(venv, n_stack=STACK)
+
+
+def _find_wrapper(env: gym.Env, cls: type) -> gym.Wrapper | None:
+    while isinstance(env, gym.Wrapper):
+        if isinstance(env, cls):
+            return env
+        env = env.env
+    return None
+
+
+@dataclass
+class StepResult:
+    """What one lockstep step returns, for the slots that were active. All arrays have shape (n_envs,).
+
+    ``taken`` int64: the action sent to the emulator; ``repeated`` bool: the sticky repeat fired;
+    ``reward`` float32: raw game reward; ``lives`` int16; ``done`` bool: the trajectory ended at
+    this step; ``truncated`` bool: it ended because ``max_steps`` was reached.
+    """
+
+    taken: np.ndarray
+    repeated: np.ndarray
+    reward: np.ndarray
+    lives: np.ndarray
+    done: np.ndarray
+    truncated: np.ndarray
+
+
+class AtariVecEnv:
+    """N games in lockstep, each slot playing one trajectory at a time under our protocol.
+
+    A slot's trajectory starts with :meth:`begin`: a real reset seeded with the trajectory's seed,
+    then ``n_random`` uniformly random actions whose frames stay in the frame stack. From then on
+    :meth:`step` takes the player's *selected* action per slot, applies sticky actions (with
+    probability ``sticky_p`` the previous taken action is taken again, once a previous action
+    exists), steps the emulator, and updates the stack. The trajectory ends at the first life loss
+    (``terminal_on_life_loss``), at game over, or after ``max_steps`` recorded steps.
+
+    During the random phase a life loss does not end the trajectory: the game goes on exactly as
+    SB3's auto-resetting ``VecEnv`` does (FIRE on the new life, frame stack zeroed), so the
+    recorded part starts from the state the random actions led to. A game over during the random
+    phase resets the game again from the emulator's continuing RNG, again as SB3 does.
+
+    All randomness of a trajectory (no-op count via the env seed, random actions, sticky draws)
+    derives from its seed alone, so any trajectory can be regenerated by itself.
+    """
+
+    def __init__(
+        self,
+        game: str,
+        n_envs: int,
+        *,
+        sticky_p: float = 0.25,
+        terminal_on_life_loss: bool = True,
+        max_steps: int = 27_000,
+    ) -> None:
+        if not 0.0 <= sticky_p <= 1.0:
+            raise ValueError(f"sticky_p must be in [0, 1], got {sticky_p}")
+        self.game = game
+        self.n_envs = n_envs
+        self.n_actions = n_actions(game)
+        self.sticky_p = sticky_p
+        self.terminal_on_life_loss = terminal_on_life_loss
+        self.max_steps = max_steps
+        self.envs = [make_env(game, terminal_on_life_loss=terminal_on_life_loss) for _ in range(n_envs)]
+        self._life_wrappers = [_find_wrapper(e, EpisodicLifeEnv) for e in self.envs]
+        #: (n_envs, 4, 84, 84) uint8: the observation each slot's player acts on next.
+        self.obs = np.zeros((n_envs, STACK, *FRAME_SHAPE), dtype=np.uint8)
+        self.active = np.zeros(n_envs, dtype=bool)
+        self.steps = np.zeros(n_envs, dtype=np.int64)
+        self._prev = np.full(n_envs, -1, dtype=np.int64)
+        self._rngs: list[np.random.Generator | None] = [None] * n_envs
+        #: Per slot: the random actions taken at the start of the current trajectory.
+        self.random_actions: list[list[int]] = [[] for _ in range(n_envs)]
+
+    def _push(self, i: int, frame: np.ndarray) -> None:
+        self.obs[i, :-1] = self.obs[i, 1:]
+        self.obs[i, -1] = frame[..., 0]
+
+    def _reset(self, i: int, seed: int | None) -> None:
+        life = self._life_wrappers[i]
+        if seed is not None and life is not None:
+            # EpisodicLifeEnv turns a reset after a life loss into a no-op step; a new trajectory
+            # must start a new game so that it depends on its own seed only.
+            life.was_real_done = True
+        frame, _ = self.envs[i].reset(seed=seed)
+        self.obs[i] = 0
+        self._push(i, frame)
+
+    def begin(self, i: int, seed: int, n_random: int = 0) -> None:
+        """Start a new trajectory in slot ``i`` from ``seed``, after ``n_random`` random actions."""
+        if seed < 0:
+            raise ValueError(f"seeds must be non-negative, got {seed}")
+        rng = np.random.default_rng(seed)
+        self._rngs[i] = rng
+        self._reset(i, seed)
+        self._prev[i] = -1
+        actions = rng.integers(0, self.n_actions, size=n_random).tolist()
+        for a in actions:
+            frame, _, terminated, truncated, _ = self.envs[i].step(a)
+            if terminated or truncated:
+                self._reset(i, None)
+            else:
+                self._push(i, frame)
+            self._prev[i] = a
+        self.random_actions[i] = actions
+        self.steps[i] = 0
+        self.active[i] = True
+
+    def check_actions(self, selected: np.ndarray) -> None:
+        bad = (selected < 0) | (selected >= self.n_actions)
+        if np.any(bad & self.active):
+            raise ValueError(
+                f"player returned action(s) {np.unique(selected[bad]).tolist()} outside "
+                f"{self.game}'s {self.n_actions} actions"
+            )
+
+    def step(self, selected: np.ndarray) -> StepResult:
+        """Step every active slot with its selected action, shape (n_envs,) int. Inactive slots are ignored."""
+        selected = np.asarray(selected, dtype=np.int64)
+        self.check_actions(selected)
+        n = self.n_envs
+        res = StepResult(
+            taken=np.full(n, -1, np.int64),
+            repeated=np.zeros(n, bool),
+            reward=np.zeros(n, np.float32),
+            lives=np.zeros(n, np.int16),
+            done=np.zeros(n, bool),
+            truncated=np.zeros(n, bool),
+        )
+        for i in np.flatnonzero(self.active):
+            rng = self._rngs[i]
+            taken = int(selected[i])
+            if self._prev[i] >= 0 and rng.random() < self.sticky_p:
+                taken = int(self._prev[i])
+                res.repeated[i] = True
+            frame, reward, terminated, truncated, _ = self.envs[i].step(taken)
+            self._prev[i] = taken
+            self.steps[i] += 1
+            res.taken[i] = taken
+            res.reward[i] = reward
+            res.lives[i] = self.envs[i].unwrapped.ale.lives()
+            capped = self.steps[i] >= self.max_steps
+            if terminated or truncated or capped:
+                res.done[i] = True
+                res.truncated[i] = bool(truncated or (capped and not terminated))
+                self.active[i] = False
+            else:
+                self._push(i, frame)
+        return res
+
+    def close(self) -> None:
+        for e in self.envs:
+            e.close()

@@ -1,0 +1,26 @@
+"""``python -m bc_lightning.player game=Breakout``: train a player with PPO, write its zip and card.
+
+``evaluate_only=true`` re-scores the zip in ``out_dir`` and prints the card's numbers.
+"""
+
+from __future__ import annotations
+
+import json
+
+import hydra
+from omegaconf import DictConfig
+
+from bc_lightning import conf_dir
+
+
+@hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="train_player")
+def main(cfg: DictConfig) -> dict:
+    from bc_lightning.players.train import train_player
+
+    card = train_player(cfg)
+    print(json.dumps({k: v for k, v in card.items() if k != "scores"}, indent=2))
+    return card
+
+
+if __name__ == "__main__":
+    main()

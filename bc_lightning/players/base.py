@@ -1,0 +1,54 @@
+"""The one Player interface: a deterministic map from a batch of observations to actions."""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+
+class PlayerLoadError(RuntimeError):
+    """A player file is missing, corrupt, or does not fit the game."""
+
+
+@runtime_checkable
+class Player(Protocol):
+    """Anything that plays a game greedily.
+
+    Attributes:
+        name: a short human-readable label, for logs and results.
+        identity: a stable id of the exact weights (for example the file's sha256), used to name
+            datasets so that a different player never reuses the wrong data.
+        n_actions: the size of the action set the player emits.
+    """
+
+    name: str
+    identity: str
+    n_actions: int
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Map observations uint8 (N, 4, 84, 84), newest frame last, to actions int64 (N,)."""
+        ...
+
+
+class RandomPlayer:
+    """Uniformly random actions from a seeded generator: the baseline a real player must beat."""
+
+    def __init__(self, n_actions: int, seed: int = 0) -> None:
+        self.n_actions = n_actions
+        self.name = "random"
+        self.identity = f"random-{n_actions}-{seed}"
+        self._rng = np.random.default_rng(seed)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return self._rng.integers(0, self.n_actions, size=len(obs), dtype=np.int64)
+
+
+def check_player_fits(player: Player, game: str, n_actions: int) -> None:
+    """Fail before any step is played when the player's action count does not fit the game."""
+    if player.n_actions != n_actions:
+        raise PlayerLoadError(
+            f"Player {player.name!r} emits {player.n_actions} actions, but {game} has {n_actions}. "
+            f"Use a player trained on {game} (player=embedded, player=hub, or player=file "
+            "player.path=<zip of a {game} agent>)."
+        )

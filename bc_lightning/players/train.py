@@ -1,0 +1,182 @@
+"""Train a player with SB3 PPO (RL Zoo Atari hyperparameters) on the one environment factory."""
+
+from __future__ import annotations
+
+import json
+import logging
+import shlex
+import sys
+import time
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+
+from bc_lightning.envs import make_sb3_vec_env
+from bc_lightning.games import check_game, n_actions
+from bc_lightning.players.base import RandomPlayer
+from bc_lightning.players.sb3 import SB3Player
+from bc_lightning.players.score import score_player
+
+log = logging.getLogger(__name__)
+
+
+def linear(initial: float):
+    """RL Zoo's ``lin_x`` schedule: decays with SB3's progress, so it scales to any step budget."""
+
+    def schedule(progress_remaining: float) -> float:
+        return progress_remaining * initial
+
+    return schedule
+
+
+class _Progress(BaseCallback):
+    def __init__(self, every: int) -> None:
+        super().__init__()
+        self.every = every
+        self._next = every
+        self._t0 = time.time()
+        self._n0 = 0
+
+    def _on_training_start(self) -> None:
+        self._n0 = self.num_timesteps
+        self._t0 = time.time()
+        self._next = (self.num_timesteps // self.every + 1) * self.every
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self._next:
+            self._next += self.every
+            buf = [ep["r"] for ep in self.model.ep_info_buffer]
+            fps = (self.num_timesteps - self._n0) / max(time.time() - self._t0, 1e-9)
+            log.info(
+                "steps %d  %.0f steps/s  mean full-game score (last %d games) %.2f",
+                self.num_timesteps, fps, len(buf), float(np.mean(buf)) if buf else float("nan"),
+            )
+        return True
+
+
+def strip_optimizer(src: Path, dst: Path) -> None:
+    """Copy an SB3 zip without its optimizer state (about two thirds of a PPO file)."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            if item.filename != "policy.optimizer.pth":
+                zout.writestr(item, zin.read(item.filename))
+
+
+def _latest_checkpoint(ckpt_dir: Path) -> Path | None:
+    ckpts = sorted(ckpt_dir.glob("ppo_*_steps.zip"), key=lambda p: int(p.stem.split("_")[1]))
+    return ckpts[-1] if ckpts else None
+
+
+def evaluate_card(zip_path: Path, game: str, episodes: int, seed: int) -> dict:
+    """Score the player and a random player on the same seeds (full games, raw reward)."""
+    player = SB3Player(zip_path, game)
+    scores = score_player(player, game, episodes=episodes, seed=seed)
+    rand = score_player(RandomPlayer(n_actions(game), seed), game, episodes=episodes, seed=seed)
+    return {
+        "eval_episodes": episodes,
+        "eval_seed": seed,
+        "score_mean": float(scores.mean()),
+        "score_std": float(scores.std()),
+        "scores": scores.tolist(),
+        "random_score_mean": float(rand.mean()),
+        "random_score_std": float(rand.std()),
+    }
+
+
+def train_player(cfg) -> dict:
+    """Train (or resume, or only evaluate) a PPO player; write ``{game}.zip`` and ``{game}.json``.
+
+    Returns the card.
+    """
+    game = check_game(cfg.game.name)
+    out = Path(cfg.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    final_zip, card_path = out / f"{game}.zip", out / f"{game}.json"
+    if cfg.torch_threads:
+        torch.set_num_threads(int(cfg.torch_threads))
+
+    if cfg.evaluate_only:
+        zip_path = Path(cfg.evaluate_path) if cfg.get("evaluate_path") else final_zip
+        card = json.loads(card_path.read_text()) if card_path.is_file() and zip_path == final_zip else {"game": game}
+        card.update(evaluate_card(zip_path, game, cfg.eval_episodes, cfg.eval_seed))
+        log.info("evaluated %s: %.2f +- %.2f (random %.2f)", zip_path, card["score_mean"], card["score_std"],
+                 card["random_score_mean"])
+        return card
+
+    ppo = cfg.ppo
+    venv = make_sb3_vec_env(game, ppo.n_envs, cfg.seed, terminal_on_life_loss=True, clip_reward=True)
+    ckpt_dir = out / "checkpoints"
+    resume = _latest_checkpoint(ckpt_dir)
+    t0 = time.time()
+    prior_wall = 0.0
+    wall_file = out / "wall_time_s.txt"
+    if resume is not None:
+        log.info("resuming from %s", resume)
+        model = PPO.load(resume, env=venv, device="cpu")
+        prior_wall = float(wall_file.read_text()) if wall_file.is_file() else 0.0
+    else:
+        model = PPO(
+            "CnnPolicy",
+            venv,
+            n_steps=ppo.n_steps,
+            n_epochs=ppo.n_epochs,
+            batch_size=ppo.batch_size,
+            learning_rate=linear(ppo.learning_rate),
+            clip_range=linear(ppo.clip_range),
+            vf_coef=ppo.vf_coef,
+            ent_coef=ppo.ent_coef,
+            seed=cfg.seed,
+            device="cpu",
+            verbose=0,
+        )
+
+    class _Wall(BaseCallback):
+        def _on_step(self) -> bool:
+            return True
+
+        def _on_rollout_end(self) -> None:
+            wall_file.write_text(str(prior_wall + time.time() - t0))
+
+    remaining = int(cfg.steps) - model.num_timesteps
+    if remaining > 0:
+        model.learn(
+            total_timesteps=remaining,
+            reset_num_timesteps=resume is None,
+            callback=[
+                CheckpointCallback(max(cfg.checkpoint_every // ppo.n_envs, 1), str(ckpt_dir), name_prefix="ppo"),
+                _Progress(cfg.log_every),
+                _Wall(),
+            ],
+        )
+    wall = prior_wall + time.time() - t0
+    venv.close()
+    full = out / f"{game}_with_optimizer.zip"
+    model.save(full)
+    strip_optimizer(full, final_zip)
+
+    card = {
+        "game": game,
+        "algorithm": "PPO (stable-baselines3, RL Zoo Atari hyperparameters)",
+        "hyperparameters": {k: ppo[k] for k in ppo},
+        "steps": int(model.num_timesteps),
+        "wall_time_s": round(wall, 1),
+        "seed": int(cfg.seed),
+        "command": " ".join(shlex.quote(a) for a in [sys.executable.split("/")[-1], "-m", "bc_lightning.player", *sys.argv[1:]]),
+        "torch": torch.__version__,
+        "file": final_zip.name,
+        "file_bytes": final_zip.stat().st_size,
+        "notes": (
+            "Optimizer state stripped; load with bc_lightning (player=file or player=embedded). "
+            "Train the other games with the same command, e.g. `python -m bc_lightning.player game=MsPacman "
+            "steps=10000000` on a GPU machine or overnight (about 1 h per 1M steps on 2 CPU cores)."
+        ),
+    }
+    card.update(evaluate_card(final_zip, game, cfg.eval_episodes, cfg.eval_seed))
+    card_path.write_text(json.dumps(card, indent=2))
+    log.info("wrote %s and %s: score %.2f +- %.2f (random %.2f)", final_zip, card_path, card["score_mean"],
+             card["score_std"], card["random_score_mean"])
+    return card

@@ -1,0 +1,2 @@
+name: BeamRider
+n_actions: 9

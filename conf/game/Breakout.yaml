@@ -1,0 +1,2 @@
+name: Breakout
+n_actions: 4

@@ -1,0 +1,2 @@
+name: Enduro
+n_actions: 9

@@ -1,0 +1,2 @@
+name: MsPacman
+n_actions: 9

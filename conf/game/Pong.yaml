@@ -1,0 +1,2 @@
+name: Pong
+n_actions: 6

@@ -1,0 +1,2 @@
+name: Qbert
+n_actions: 6

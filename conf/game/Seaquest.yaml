@@ -1,0 +1,2 @@
+name: Seaquest
+n_actions: 18

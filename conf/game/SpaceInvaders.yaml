@@ -1,0 +1,2 @@
+name: SpaceInvaders
+n_actions: 6

@@ -1,0 +1,30 @@
+# python -m bc_lightning.player game=Breakout
+defaults:
+  - game: Breakout
+  - _self_
+
+steps: 1000000          # agent steps (SB3 timesteps over all envs)
+seed: 0
+out_dir: players_out/${game.name}
+checkpoint_every: 100000
+log_every: 20000
+torch_threads: null     # e.g. 1 to run two trainings side by side on 2 cores
+evaluate_only: false    # score an existing ${out_dir}/${game.name}.zip (or evaluate_path) and print the card
+evaluate_path: null
+eval_episodes: 10
+eval_seed: 10000
+
+# RL Zoo hyperparameters for Atari PPO; lin_ schedules decay over whatever `steps` is.
+ppo:
+  n_envs: 8
+  n_steps: 128
+  n_epochs: 4
+  batch_size: 256
+  learning_rate: 2.5e-4   # lin_2.5e-4
+  clip_range: 0.1         # lin_0.1
+  vf_coef: 0.5
+  ent_coef: 0.01
+
+hydra:
+  run:
+    dir: outputs/player/${game.name}/${now:%Y-%m-%d_%H-%M-%S}
