@@ -1,0 +1,29 @@
+# python -m bc_lightning.train game=Breakout model=combined
+defaults:
+  - paths: default
+  - game: Breakout
+  - model: combined
+  - player: embedded
+  - data: paper
+  - trainer: default
+  - callbacks: default
+  - logger: tensorboard
+  - _self_
+  - optional game_model: ${game}_${model}   # per-game model overrides (e.g. Pong's CNN)
+  - experiment: null
+  - hparams_search: null
+  - debug: null
+
+seed: 0
+ckpt_path: null        # "last" resumes the run in hydra.run.dir from checkpoints/last.ckpt
+tags: []
+optimized_metric: val/acc
+
+hydra:
+  run:
+    dir: outputs/train/${game.name}/${hydra:runtime.choices.model}/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra:job.num}_${game.name}_${hydra:runtime.choices.model}
+  job:
+    chdir: false

@@ -22,7 +22,7 @@ def score_player(
     obs = venv.reset()
     scores = np.full(episodes, np.nan)
     partial = np.zeros(episodes)
-    for _ in range(max_steps * 5):  # 5 lives at most in these games' life counts
+    for _ in range(max_steps):
         actions = player.act(obs.transpose(0, 3, 1, 2))
         actions = np.where(np.isnan(scores), actions, 0)
         obs, reward, _, infos = venv.step(actions)

@@ -1,0 +1,1 @@
+"""Trajectory datasets: the protocol, the on-disk store, generation and the LightningDataModule."""

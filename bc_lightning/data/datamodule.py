@@ -1,0 +1,226 @@
+"""The LightningDataModule: trajectory-level split, batched stack gathering, DDP sharding."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Iterator, Sequence
+
+import lightning as L
+import numpy as np
+import torch
+from torch.utils.data import DataLoader, Dataset, DistributedSampler, Sampler
+
+from bc_lightning.data.store import DatasetError, DatasetReader
+
+log = logging.getLogger(__name__)
+
+
+def split_trajectories(
+    records: Sequence[dict], *, base: int, val_fraction: float = 0.2, seed: int = 0
+) -> tuple[list[int], list[int]]:
+    """Split the first ``base`` trajectories 80/20, seeded and stratified by start condition.
+
+    Trajectories beyond ``base`` (generated for Fig. 3) all go to the training pool, so the
+    validation set is the same whatever the training-set size. Returns sorted index lists.
+    """
+    if len(records) < base:
+        raise DatasetError(f"the dataset has {len(records)} trajectories, but the split needs {base}.")
+    rng = np.random.default_rng(seed)
+    by: dict[int, list[int]] = {}
+    for r in records[:base]:
+        by.setdefault(r["random_actions"], []).append(r["index"])
+    train, val = [], []
+    for m in sorted(by):
+        idx = np.array(by[m])
+        rng.shuffle(idx)
+        k = int(round(len(idx) * val_fraction))
+        if k == 0 or k == len(idx):
+            raise DatasetError(
+                f"start condition {m} has {len(idx)} trajectories, too few to split {val_fraction:.0%} off; "
+                "generate more trajectories (data.protocol.trajectories)."
+            )
+        val += idx[:k].tolist()
+        train += idx[k:].tolist()
+    train += [r["index"] for r in records[base:]]
+    return sorted(train), sorted(val)
+
+
+def subset_trajectories(
+    records: Sequence[dict], pool: Sequence[int], n: int, *, seed: int = 0
+) -> list[int]:
+    """A seeded subset of ``n`` trajectories of ``pool``, keeping the start-condition mix."""
+    if n >= len(pool):
+        return sorted(pool)
+    rng = np.random.default_rng(seed + 1)
+    by: dict[int, list[int]] = {}
+    for i in pool:
+        by.setdefault(records[i]["random_actions"], []).append(i)
+    out: list[int] = []
+    share = n / len(pool)
+    for m in sorted(by):
+        idx = np.array(by[m])
+        rng.shuffle(idx)
+        out += idx[: int(round(len(idx) * share))].tolist()
+    # Rounding per condition can miss by one or two: top up or trim deterministically.
+    rest = [i for i in rng.permutation(pool).tolist() if i not in set(out)]
+    out = (out + rest)[:n]
+    return sorted(out)
+
+
+class StackDataset(Dataset):
+    """Samples (stack, selected action) from a set of trajectories.
+
+    Indexed by a *batch* of sample indices (a ``Sequence[int]``) and returns a whole batch:
+    ``(obs uint8 (B, 4, 84, 84), action int64 (B,))``. Batched gathering avoids the per-sample
+    collate, which costs more than the read itself.
+    """
+
+    def __init__(self, reader: DatasetReader, trajectories: Sequence[int]) -> None:
+        self.reader = reader
+        self.trajectories = np.asarray(trajectories, np.int64)
+        lengths = np.array([reader.records[i]["length"] for i in self.trajectories], np.int64)
+        self.offsets = np.concatenate([[0], np.cumsum(lengths)])
+        self.actions = np.concatenate(
+            [reader.trajectory(int(i)).labels["selected"].astype(np.int64) for i in self.trajectories]
+        ) if len(self.trajectories) else np.zeros(0, np.int64)
+        self.repeated = np.concatenate(
+            [reader.trajectory(int(i)).labels["repeated"] for i in self.trajectories]
+        ) if len(self.trajectories) else np.zeros(0, bool)
+
+    def __len__(self) -> int:
+        return int(self.offsets[-1])
+
+    def locate(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Sample indices -> (trajectory index, step within it)."""
+        pos = np.searchsorted(self.offsets, idx, side="right") - 1
+        return self.trajectories[pos], idx - self.offsets[pos]
+
+    def __getitem__(self, idx) -> tuple[torch.Tensor, torch.Tensor]:
+        idx = np.atleast_1d(np.asarray(idx, np.int64))
+        traj, step = self.locate(idx)
+        obs = np.empty((len(idx), 4, 84, 84), np.uint8)
+        for k, (i, t) in enumerate(zip(traj.tolist(), step.tolist(), strict=True)):
+            obs[k] = self.reader.stack(i, t)
+        return torch.from_numpy(obs), torch.from_numpy(self.actions[idx])
+
+
+class BatchIndexSampler(Sampler[list[int]]):
+    """Groups the indices of an inner sampler into batches; forwards ``set_epoch`` for DDP shuffling."""
+
+    def __init__(self, inner: Sampler[int], batch_size: int, drop_last: bool) -> None:
+        self.inner, self.batch_size, self.drop_last = inner, batch_size, drop_last
+
+    def set_epoch(self, epoch: int) -> None:
+        if hasattr(self.inner, "set_epoch"):
+            self.inner.set_epoch(epoch)
+
+    def __iter__(self) -> Iterator[list[int]]:
+        batch: list[int] = []
+        for i in self.inner:
+            batch.append(int(i))
+            if len(batch) == self.batch_size:
+                yield batch
+                batch = []
+        if batch and not self.drop_last:
+            yield batch
+
+    def __len__(self) -> int:
+        n = len(self.inner)
+        return n // self.batch_size if self.drop_last else -(-n // self.batch_size)
+
+
+class _SeededRandomSampler(Sampler[int]):
+    """A permutation per epoch from (seed, epoch): reproducible, and the same on resume."""
+
+    def __init__(self, n: int, seed: int) -> None:
+        self.n, self.seed, self.epoch = n, seed, 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = epoch
+
+    def __iter__(self) -> Iterator[int]:
+        g = torch.Generator().manual_seed(self.seed + self.epoch)
+        return iter(torch.randperm(self.n, generator=g).tolist())
+
+    def __len__(self) -> int:
+        return self.n
+
+
+class AtariDataModule(L.LightningDataModule):
+    """Feeds ``(obs uint8 (B, 4, 84, 84), selected action int64 (B,))`` batches.
+
+    The split is by trajectory (:func:`split_trajectories`); ``train_trajectories`` takes a
+    seeded subset of the training pool. Under DDP each rank gets a disjoint shard through a
+    ``DistributedSampler``; ranks read their own samples and never load the dataset into memory.
+    Set the trainer's ``use_distributed_sampler=False``: this module shards by itself.
+    """
+
+    def __init__(
+        self,
+        reader: DatasetReader,
+        *,
+        base_trajectories: int = 300,
+        val_fraction: float = 0.2,
+        split_seed: int = 0,
+        train_trajectories: int | None = None,
+        batch_size: int = 32,
+        num_workers: int = 0,
+        pin_memory: bool = False,
+        shuffle_seed: int = 0,
+    ) -> None:
+        super().__init__()
+        self.reader = reader
+        self.batch_size = batch_size
+        self.num_workers = num_workers
+        self.pin_memory = pin_memory
+        self.shuffle_seed = shuffle_seed
+        pool, self.val_idx = split_trajectories(reader.records, base=base_trajectories,
+                                                val_fraction=val_fraction, seed=split_seed)
+        if train_trajectories is not None and train_trajectories > len(pool):
+            raise DatasetError(
+                f"data.train_trajectories={train_trajectories} but the dataset has {len(pool)} training "
+                "trajectories; generate more first (the train command does this automatically)."
+            )
+        self.train_idx = pool if train_trajectories is None else subset_trajectories(
+            reader.records, pool, int(train_trajectories), seed=split_seed)
+        self.train_set = StackDataset(reader, self.train_idx)
+        self.val_set = StackDataset(reader, self.val_idx)
+
+    def counts(self) -> dict:
+        """Trajectories and stacked frames (samples) per split, for results.json and Table III."""
+        return {
+            "train_trajectories": len(self.train_idx),
+            "val_trajectories": len(self.val_idx),
+            "train_samples": len(self.train_set),
+            "val_samples": len(self.val_set),
+        }
+
+    def _world(self) -> tuple[int, int]:
+        t = getattr(self, "trainer", None)
+        if t is None:
+            return 1, 0
+        return t.world_size, t.global_rank
+
+    def _loader(self, ds: StackDataset, train: bool) -> DataLoader:
+        world, rank = self._world()
+        if world > 1:
+            inner: Sampler[int] = DistributedSampler(ds, num_replicas=world, rank=rank, shuffle=train,
+                                                     seed=self.shuffle_seed, drop_last=train)
+        elif train:
+            inner = _SeededRandomSampler(len(ds), self.shuffle_seed)
+        else:
+            inner = range(len(ds))  # type: ignore[assignment]
+        return DataLoader(
+            ds,
+            batch_size=None,
+            sampler=BatchIndexSampler(inner, self.batch_size, drop_last=False),
+            num_workers=self.num_workers,
+            pin_memory=self.pin_memory,
+            persistent_workers=self.num_workers > 0,
+        )
+
+    def train_dataloader(self) -> DataLoader:
+        return self._loader(self.train_set, True)
+
+    def val_dataloader(self) -> DataLoader:
+        return self._loader(self.val_set, False)

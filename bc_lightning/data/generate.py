@@ -1,0 +1,174 @@
+"""Generate (or resume, or reuse) a dataset of trajectories played by a player."""
+
+from __future__ import annotations
+
+import fcntl
+import logging
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+import ale_py
+import numpy as np
+
+from bc_lightning.data.protocol import Protocol
+from bc_lightning.data.store import (
+    FORMAT_VERSION,
+    DatasetError,
+    DatasetReader,
+    atomic_write_json,
+    check_trajectory_files,
+    committed_records,
+    write_trajectory,
+)
+from bc_lightning.envs import AtariVecEnv
+from bc_lightning.games import check_game
+from bc_lightning.players.base import Player, check_player_fits
+from bc_lightning.games import n_actions
+from bc_lightning.rollout import rollout
+
+log = logging.getLogger(__name__)
+
+
+def dataset_name(game: str, player: Player, protocol: Protocol) -> str:
+    """Folder name from game, player identity and protocol, so no other player or protocol reuses it."""
+    return f"{game}-{player.identity[:12]}-{protocol.digest()}"
+
+
+@contextmanager
+def _lock(root: Path):
+    root.mkdir(parents=True, exist_ok=True)
+    with open(root / ".lock", "w") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            # Another process (another DDP rank, another sweep job) is generating the same data.
+            log.info("waiting for another process that is generating %s", root)
+            fcntl.flock(f, fcntl.LOCK_EX)
+        yield
+
+
+def _manifest(game: str, player: Player, protocol: Protocol, records: list[dict]) -> dict:
+    return {
+        "format_version": FORMAT_VERSION,
+        "game": game,
+        "player": {"name": player.name, "identity": player.identity, "n_actions": player.n_actions},
+        "env": {
+            "id": f"{game}NoFrameskip-v4",
+            "preprocessing": "SB3 AtariWrapper defaults (noop<=30, skip 4 + max, FIRE reset, 84x84 gray INTER_AREA)",
+            "frame_stack": 4,
+            "ale_py": ale_py.__version__,
+        },
+        "protocol": protocol.identity(),
+        "trajectories_count": len(records),
+        "steps_count": int(sum(r["length"] for r in records)),
+        "trajectories": records,
+    }
+
+
+def summarize(records: list[dict]) -> dict:
+    """Per start condition: trajectories, steps, mean length; overall mean return and repeat share."""
+    by: dict[int, list[dict]] = {}
+    for r in records:
+        by.setdefault(r["random_actions"], []).append(r)
+    steps = sum(r["length"] for r in records)
+    return {
+        "conditions": {
+            str(m): {
+                "trajectories": len(rs),
+                "steps": int(sum(r["length"] for r in rs)),
+                "mean_length": float(np.mean([r["length"] for r in rs])),
+            }
+            for m, rs in sorted(by.items())
+        },
+        "trajectories": len(records),
+        "steps": int(steps),
+        "mean_return_raw": float(np.mean([r["return_raw"] for r in records])) if records else 0.0,
+        "repeated_share": float(sum(r["repeated"] for r in records) / max(steps, 1)),
+        "truncated": int(sum(r["truncated"] for r in records)),
+    }
+
+
+def ensure_dataset(
+    game: str,
+    player: Player,
+    protocol: Protocol,
+    cache_root: str | Path,
+    *,
+    n_envs: int = 16,
+    trajectories: int | None = None,
+    verify: str = "full",
+) -> tuple[DatasetReader, dict]:
+    """Return a reader over the dataset with at least ``trajectories`` trajectories (default: the
+    protocol's count), generating whatever is missing. Safe to kill and rerun at any moment.
+
+    Returns ``(reader, info)``; ``info`` has the summary, whether anything was generated, the
+    steps generated, the wall time and the disk size.
+    """
+    check_game(game)
+    check_player_fits(player, game, n_actions(game))
+    n = protocol.trajectories if trajectories is None else int(trajectories)
+    root = Path(cache_root).expanduser() / dataset_name(game, player, protocol)
+    t0 = time.time()
+    generated = 0
+    with _lock(root):
+        manifest_p = root / "manifest.json"
+        if manifest_p.is_file():
+            try:
+                reader = DatasetReader(root, game=game, player_identity=player.identity, verify="none")
+                if len(reader) >= n:
+                    reader = DatasetReader(root, game=game, player_identity=player.identity, verify=verify)
+                    log.info("reusing dataset %s (%d trajectories)", root, len(reader))
+                    return reader, _info(reader.records[:n], root, 0, 0.0, False)
+            except DatasetError as e:
+                raise DatasetError(f"{e} Use another data.cache_root, or delete {root} to regenerate it.") from e
+        done = committed_records(root)
+        for rec in list(done.values()):
+            if rec["index"] < n:
+                try:
+                    check_trajectory_files(root, rec, full=True)
+                except DatasetError as e:
+                    log.warning("%s; regenerating trajectory %d", e, rec["index"])
+                    (root / "trajectories" / f"{rec['index']:05d}.json").unlink()
+                    done.pop(rec["index"])
+        todo = [s for s in protocol.specs(n) if s.index not in done]
+        if done:
+            log.info("resuming %s: %d of %d trajectories already committed", root, len(done), n)
+        if todo:
+            env = AtariVecEnv(
+                game,
+                min(n_envs, len(todo)),
+                sticky_p=protocol.sticky_p,
+                terminal_on_life_loss=protocol.terminal_on_life_loss,
+                max_steps=protocol.max_steps,
+            )
+            report_every = max(len(todo) // 10, 1)
+
+            def commit(ep) -> None:
+                done[ep.spec.index] = write_trajectory(root, ep)
+                k = len(done)
+                if k % report_every == 0:
+                    log.info("%d/%d trajectories", k, n)
+
+            generated = rollout(env, player, todo, commit)
+            env.close()
+        records = [done[i] for i in range(n)]
+        # Committed trajectories beyond n (from a larger earlier request) stay listed.
+        while len(records) in done:
+            records.append(done[len(records)])
+        atomic_write_json(manifest_p, _manifest(game, player, protocol, records))
+        reader = DatasetReader(root, game=game, player_identity=player.identity, verify="none")
+    return reader, _info(records[:n], root, generated, time.time() - t0, bool(todo))
+
+
+def _info(records: list[dict], root: Path, steps: int, wall: float, generated: bool) -> dict:
+    disk = sum(p.stat().st_size for p in (root / "trajectories").glob("*") if p.is_file())
+    return {
+        "dataset_dir": str(root),
+        "summary": summarize(records),
+        "generated": generated,
+        "generated_steps": int(steps),
+        "wall_time_s": round(wall, 2),
+        "steps_per_s": round(steps / wall, 1) if wall > 0 else None,
+        "disk_bytes": int(disk),
+    }

@@ -1,0 +1,245 @@
+"""The on-disk dataset: each frame once, per-step labels, per-trajectory commits and a manifest.
+
+Layout of one dataset folder::
+
+    manifest.json                  written last: format, game, player, protocol, trajectories, checksums
+    trajectories/00042.frames.npy  uint8 (3 + L, 84, 84): 3 prefix frames, then the newest frame of each step
+    trajectories/00042.labels.npy  structured (L,): selected, taken, repeated, reward_clipped, reward_raw, lives
+    trajectories/00042.json        the trajectory's record; its presence is the commit
+
+Each file is written under a temporary name and renamed into place, and the record is renamed
+last, so a kill at any moment leaves either a committed trajectory or files that resume removes.
+The stack of step t is ``frames[t : t + 4]``. Files hold no timestamps, so the same inputs give
+the same bytes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from bc_lightning.rollout import Episode
+
+log = logging.getLogger(__name__)
+
+FORMAT_VERSION = 1
+FRAME_BYTES = 84 * 84
+LABEL_DTYPE = np.dtype(
+    [
+        ("selected", "u1"),
+        ("taken", "u1"),
+        ("repeated", "?"),
+        ("reward_clipped", "i1"),
+        ("reward_raw", "<f4"),
+        ("lives", "<i2"),
+    ]
+)
+
+
+class DatasetError(RuntimeError):
+    """A dataset folder is incomplete, corrupt, or not the one that was asked for."""
+
+
+def sha256_file(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 22), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _atomic_write_bytes(path: Path, write) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        write(f)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def atomic_write_json(path: Path, obj: dict) -> None:
+    data = (json.dumps(obj, indent=1, sort_keys=True) + "\n").encode()
+    _atomic_write_bytes(path, lambda f: f.write(data))
+
+
+def traj_paths(root: Path, index: int) -> tuple[Path, Path, Path]:
+    stem = root / "trajectories" / f"{index:05d}"
+    return stem.with_suffix(".frames.npy"), stem.with_suffix(".labels.npy"), stem.with_suffix(".json")
+
+
+def write_trajectory(root: Path, ep: Episode) -> dict:
+    """Commit one finished episode atomically; return its record."""
+    frames_p, labels_p, record_p = traj_paths(root, ep.spec.index)
+    frames_p.parent.mkdir(parents=True, exist_ok=True)
+    arr = ep.arrays()
+    frames = np.concatenate([ep.prefix, np.stack(ep.frames)], axis=0) if len(ep) else ep.prefix
+    labels = np.zeros(len(ep), LABEL_DTYPE)
+    labels["selected"] = arr["selected"]
+    labels["taken"] = arr["taken"]
+    labels["repeated"] = arr["repeated"]
+    labels["reward_clipped"] = np.sign(arr["reward"])
+    labels["reward_raw"] = arr["reward"]
+    labels["lives"] = arr["lives"]
+    _atomic_write_bytes(frames_p, lambda f: np.save(f, np.ascontiguousarray(frames, np.uint8)))
+    _atomic_write_bytes(labels_p, lambda f: np.save(f, labels))
+    record = {
+        "index": ep.spec.index,
+        "seed": ep.spec.seed,
+        "random_actions": ep.spec.random_actions,
+        "length": len(ep),
+        "return_raw": float(arr["reward"].sum()),
+        "repeated": int(arr["repeated"].sum()),
+        "truncated": ep.truncated,
+        "frames_sha256": sha256_file(frames_p),
+        "labels_sha256": sha256_file(labels_p),
+    }
+    atomic_write_json(record_p, record)
+    return record
+
+
+def _npy_data_offset(path: Path) -> tuple[int, tuple[int, ...]]:
+    with open(path, "rb") as f:
+        version = np.lib.format.read_magic(f)
+        read = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+        shape, _, _ = read(f)
+        return f.tell(), shape
+
+
+def check_trajectory_files(root: Path, rec: dict, *, full: bool) -> None:
+    """Raise :class:`DatasetError` naming the file if a committed trajectory is truncated or corrupt."""
+    frames_p, labels_p, _ = traj_paths(root, rec["index"])
+    for p in (frames_p, labels_p):
+        if not p.is_file():
+            raise DatasetError(f"{p} is missing although {root / 'manifest.json'} lists it. Regenerate the dataset.")
+    try:
+        offset, shape = _npy_data_offset(frames_p)
+    except Exception as e:  # noqa: BLE001
+        raise DatasetError(f"{frames_p} is not a valid frames file: {e}") from e
+    want = offset + (rec["length"] + 3) * FRAME_BYTES
+    if shape != (rec["length"] + 3, 84, 84) or frames_p.stat().st_size != want:
+        raise DatasetError(
+            f"{frames_p} is truncated or has the wrong shape: {frames_p.stat().st_size} bytes, shape {shape}; "
+            f"expected {want} bytes for {rec['length']} steps. Delete it and its .json to regenerate it."
+        )
+    if full:
+        for p, key in ((frames_p, "frames_sha256"), (labels_p, "labels_sha256")):
+            if sha256_file(p) != rec[key]:
+                raise DatasetError(f"{p} is corrupt: its checksum does not match the record. Delete it and its .json to regenerate it.")
+
+
+def committed_records(root: Path) -> dict[int, dict]:
+    """Records of all committed trajectories; removes half-written files left by a kill."""
+    tdir = root / "trajectories"
+    if not tdir.is_dir():
+        return {}
+    for tmp in tdir.glob("*.tmp"):
+        tmp.unlink()
+    out: dict[int, dict] = {}
+    for rec_p in sorted(tdir.glob("*.json")):
+        try:
+            rec = json.loads(rec_p.read_text())
+        except (json.JSONDecodeError, OSError):
+            log.warning("removing unreadable record %s; its trajectory will be regenerated", rec_p)
+            rec_p.unlink()
+            continue
+        out[rec["index"]] = rec
+    for p in tdir.glob("*.npy"):
+        if int(p.name.split(".")[0]) not in out:
+            p.unlink()  # data of a trajectory whose commit never happened
+    return out
+
+
+@dataclass
+class Trajectory:
+    """An opened trajectory: its record, a file descriptor on its frames, and its labels in memory."""
+
+    record: dict
+    fd: int
+    offset: int
+    labels: np.ndarray
+
+
+class DatasetReader:
+    """Reads a committed dataset with integrity checks, without loading its frames into memory.
+
+    Frames are fetched with ``os.pread`` (four frames per sample), so the resident memory stays
+    flat whatever the dataset's size, and the read works the same in DataLoader workers and in
+    each DDP rank.
+    """
+
+    def __init__(self, root: str | Path, *, game: str | None = None, player_identity: str | None = None,
+                 verify: str = "full") -> None:
+        self.root = Path(root)
+        manifest_p = self.root / "manifest.json"
+        if not manifest_p.is_file():
+            raise DatasetError(
+                f"{manifest_p} does not exist: the dataset at {self.root} is incomplete (generation did not "
+                "finish). Rerun `python -m bc_lightning.generate` with the same config to resume it."
+            )
+        try:
+            self.manifest = json.loads(manifest_p.read_text())
+        except json.JSONDecodeError as e:
+            raise DatasetError(f"{manifest_p} is corrupt: {e}. Delete it and rerun generation to rebuild it.") from e
+        m = self.manifest
+        if m.get("format_version") != FORMAT_VERSION:
+            raise DatasetError(f"{manifest_p} has format version {m.get('format_version')}, this code reads {FORMAT_VERSION}.")
+        if game is not None and m["game"] != game:
+            raise DatasetError(f"{self.root} holds {m['game']} data, but {game} was asked for.")
+        if player_identity is not None and m["player"]["identity"] != player_identity:
+            raise DatasetError(
+                f"{self.root} was generated by player {m['player']['name']} ({m['player']['identity']}), "
+                f"not by the configured player ({player_identity})."
+            )
+        self.game: str = m["game"]
+        self.records: list[dict] = m["trajectories"]
+        if [r["index"] for r in self.records] != list(range(len(self.records))):
+            raise DatasetError(f"{manifest_p} does not list trajectories 0..{len(self.records) - 1} in order.")
+        self._trajs: dict[int, Trajectory] = {}
+        for rec in self.records:
+            if verify in ("full", "size"):
+                check_trajectory_files(self.root, rec, full=verify == "full")
+
+    def __len__(self) -> int:
+        return len(self.records)
+
+    def trajectory(self, index: int) -> Trajectory:
+        t = self._trajs.get(index)
+        if t is None:
+            rec = self.records[index]
+            frames_p, labels_p, _ = traj_paths(self.root, index)
+            offset, _ = _npy_data_offset(frames_p)
+            labels = np.load(labels_p)
+            if labels.dtype != LABEL_DTYPE or len(labels) != rec["length"]:
+                raise DatasetError(f"{labels_p} does not match its record ({len(labels)} labels, {rec['length']} steps).")
+            t = Trajectory(rec, os.open(frames_p, os.O_RDONLY), offset, labels)
+            self._trajs[index] = t
+        return t
+
+    def stack(self, index: int, t: int) -> np.ndarray:
+        """The observation of step ``t`` of trajectory ``index``: uint8 (4, 84, 84), newest last."""
+        tr = self.trajectory(index)
+        buf = os.pread(tr.fd, 4 * FRAME_BYTES, tr.offset + t * FRAME_BYTES)
+        if len(buf) != 4 * FRAME_BYTES:
+            raise DatasetError(f"{traj_paths(self.root, index)[0]} is truncated at step {t}.")
+        return np.frombuffer(buf, np.uint8).reshape(4, 84, 84)
+
+    def frames(self, index: int) -> np.ndarray:
+        """All frames of a trajectory, uint8 (3 + L, 84, 84), memory-mapped."""
+        return np.load(traj_paths(self.root, index)[0], mmap_mode="r")
+
+    def close(self) -> None:
+        for t in self._trajs.values():
+            os.close(t.fd)
+        self._trajs.clear()
+
+    def __getstate__(self) -> dict:
+        # File descriptors are per process: a DataLoader worker reopens its own.
+        d = self.__dict__.copy()
+        d["_trajs"] = {}
+        return d

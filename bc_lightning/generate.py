@@ -1,0 +1,55 @@
+"""``python -m bc_lightning.generate game=Breakout``: generate (or resume) the paper's dataset."""
+
+from __future__ import annotations
+
+import json
+import logging
+
+import hydra
+from omegaconf import DictConfig
+
+from bc_lightning import conf_dir
+
+log = logging.getLogger(__name__)
+
+
+def generate(cfg: DictConfig) -> dict:
+    """Build the configured player and make sure its dataset exists; return the info dict."""
+    from hydra.utils import instantiate
+
+    from bc_lightning.data.generate import ensure_dataset
+    from bc_lightning.data.protocol import Protocol
+
+    player = instantiate(cfg.player)
+    protocol = Protocol.from_config(cfg.data.protocol)
+    _, info = ensure_dataset(
+        cfg.game.name, player, protocol, cfg.data.cache_root,
+        n_envs=cfg.data.n_envs, trajectories=cfg.get("trajectories"), verify=cfg.data.verify,
+    )
+    info["player"] = player.name
+    return info
+
+
+def format_summary(info: dict) -> str:
+    s = info["summary"]
+    lines = [f"dataset: {info['dataset_dir']}"]
+    for m, c in s["conditions"].items():
+        lines.append(f"  start after {m:>3} random actions: {c['trajectories']:4d} trajectories, "
+                     f"{c['steps']:7d} steps, mean length {c['mean_length']:.1f}")
+    lines.append(f"  total: {s['trajectories']} trajectories, {s['steps']} steps; truncated: {s['truncated']}")
+    lines.append(f"  player {info.get('player', '?')}: mean raw return {s['mean_return_raw']:.2f}")
+    lines.append(f"  repeated (sticky) steps: {100 * s['repeated_share']:.1f}%")
+    rate = f"{info['steps_per_s']:.0f} steps/s" if info.get("steps_per_s") else "reused, nothing generated"
+    lines.append(f"  disk: {info['disk_bytes'] / 1e6:.1f} MB; generation: {info['wall_time_s']:.1f} s, {rate}")
+    return "\n".join(lines)
+
+
+@hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="generate")
+def main(cfg: DictConfig) -> None:
+    info = generate(cfg)
+    print(format_summary(info))
+    log.debug(json.dumps(info))
+
+
+if __name__ == "__main__":
+    main()

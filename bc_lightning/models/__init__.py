@@ -1,0 +1,81 @@
+"""The three imitators and how to load them.
+
+* :class:`~bc_lightning.models.combined.CombinedVAE` (``"combined"``)
+* :class:`~bc_lightning.models.cnn.CNNImitator` (``"cnn"``)
+* :class:`~bc_lightning.models.separate.SeparateVAE` (``"separate"``)
+
+:func:`load_imitator` rebuilds any of them from a Lightning checkpoint without Hydra.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import torch
+
+from bc_lightning.models.base import ImitatorModule
+from bc_lightning.models.cnn import CNNImitator
+from bc_lightning.models.combined import CombinedVAE
+from bc_lightning.models.separate import SeparateVAE, StageCheckpoint
+
+log = logging.getLogger(__name__)
+
+MODELS: dict[str, type[ImitatorModule]] = {
+    "combined": CombinedVAE,
+    "cnn": CNNImitator,
+    "separate": SeparateVAE,
+}
+
+
+def get_model_class(name: str) -> type[ImitatorModule]:
+    """The imitator class for ``name``; raises ValueError listing the three choices otherwise."""
+    try:
+        return MODELS[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"Unknown imitator {name!r}. Choose one of: {', '.join(MODELS)}.") from None
+
+
+def load_imitator(
+    path: str | Path,
+    game: str | None = None,
+    n_actions: int | None = None,
+    map_location: str | torch.device = "cpu",
+) -> ImitatorModule:
+    """Load an imitator checkpoint of any of the three kinds, in eval mode.
+
+    The class comes from the checkpoint's ``model_name`` hparam. When ``game`` or ``n_actions``
+    are given they must match the checkpoint's, else ValueError names both sides.
+    """
+    path = Path(path)
+    ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    hp = ckpt.get("hyper_parameters")
+    if not hp or "model_name" not in hp:
+        raise ValueError(f"checkpoint {path} has no imitator hyper_parameters (model_name missing)")
+    cls = get_model_class(hp["model_name"])
+    asked = []
+    if game is not None and hp.get("game") != game:
+        asked.append(f"game {game}")
+    if n_actions is not None and hp.get("n_actions") != n_actions:
+        asked.append(f"{n_actions} actions")
+    if asked:
+        raise ValueError(
+            f"checkpoint {path} is a {hp['model_name']} imitator for {hp.get('game')} with "
+            f"{hp.get('n_actions')} actions, but {' and '.join(asked)} was asked for"
+        )
+    model = cls.load_from_checkpoint(path, map_location=map_location)
+    model.eval()
+    log.info("Loaded %s imitator for %s from %s", hp["model_name"], hp.get("game"), path)
+    return model
+
+
+__all__ = [
+    "MODELS",
+    "CNNImitator",
+    "CombinedVAE",
+    "ImitatorModule",
+    "SeparateVAE",
+    "StageCheckpoint",
+    "get_model_class",
+    "load_imitator",
+]

@@ -1,0 +1,232 @@
+"""The LightningModule base shared by the three imitators.
+
+Batches are ``(obs, action)``: obs (B, 4, 84, 84) uint8 frame stacks, action (B,) int64 the
+player's selected action. :meth:`ImitatorModule.scale` is the only place where uint8 becomes
+float32 in [0, 1]; every network block receives scaled floats.
+
+Logged metrics (``sync_dist=True``): ``train/loss``, ``train/loss_<part>``, ``train/acc`` each step
+and ``val/loss``, ``val/loss_<part>``, ``val/acc`` per validation epoch, where the parts are
+``recon``, ``kl``, ``pred``, ``l2`` as the model has them. ``loss_pred`` is the unweighted
+cross-entropy and ``loss_l2`` the weighted term lambda * sum of squared kernels, so for the
+Combined VAE ``loss = recon + kl + alpha * pred + l2``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from typing import ClassVar
+
+import lightning as L
+import torch
+from lightning.pytorch.loggers import TensorBoardLogger
+from torch import Tensor, nn
+from torchmetrics.classification import MulticlassAccuracy
+
+from bc_lightning.games import GAMES
+from bc_lightning.models.blocks import Decoder, Encoder, Predictor, sample_z
+
+log = logging.getLogger(__name__)
+
+Batch = tuple[Tensor, Tensor]
+
+ADAM_BETAS = (0.9, 0.999)
+#: Keras' Adam epsilon (PyTorch's default is 1e-8).
+ADAM_EPS = 1e-7
+#: Validation inputs shown beside their reconstructions in TensorBoard.
+N_GRID_SAMPLES = 6
+
+
+class CosineToZero:
+    """LR multiplier 0.5 * (1 + cos(pi * min(t, T) / T)) for ``torch.optim.lr_scheduler.LambdaLR``.
+
+    Keras' ``CosineDecay`` with alpha = 0: the learning rate falls from its initial value to 0 over
+    ``total_steps`` steps and stays at 0 (no warm restart, unlike ``CosineAnnealingLR`` past
+    ``T_max``). A class rather than a lambda so the scheduler's state_dict can be saved.
+    """
+
+    def __init__(self, total_steps: int) -> None:
+        if total_steps < 1:
+            raise ValueError(f"a cosine schedule needs at least one step, got {total_steps}")
+        self.total_steps = int(total_steps)
+
+    def __call__(self, step: int) -> float:
+        t = min(step, self.total_steps) / self.total_steps
+        return 0.5 * (1.0 + math.cos(math.pi * t))
+
+
+def make_adam(params, lr: float) -> torch.optim.Adam:
+    """Adam as in the paper's Keras code: betas 0.9/0.999, eps 1e-7, no weight decay."""
+    return torch.optim.Adam(params, lr=lr, betas=ADAM_BETAS, eps=ADAM_EPS)
+
+
+def make_recon_grid(inputs: Tensor, recons: Tensor, pad: int = 2) -> Tensor:
+    """Image grid of inputs beside reconstructions, built with plain torch (no torchvision).
+
+    Args:
+        inputs: (N, 4, H, W) float in [0, 1].
+        recons: (N, 4, H, W) float in [0, 1].
+        pad: white border in pixels between tiles.
+
+    Returns:
+        (1, N * (H + pad) + pad, 8 * (W + pad) + pad) float in [0, 1]: one row per sample, its 4
+        input frames (oldest first) followed by its 4 reconstructed frames.
+    """
+    n, c, h, w = inputs.shape
+    tiles = torch.cat([inputs, recons], dim=1).clamp(0, 1)  # (N, 2C, H, W)
+    grid = torch.ones(n * (h + pad) + pad, 2 * c * (w + pad) + pad)
+    for i in range(n):
+        for j in range(2 * c):
+            top, left = pad + i * (h + pad), pad + j * (w + pad)
+            grid[top : top + h, left : left + w] = tiles[i, j]
+    return grid.unsqueeze(0)
+
+
+class ImitatorModule(L.LightningModule):
+    """Base of the imitators: input scaling, action prediction, metrics, logging, optimiser.
+
+    Subclasses call ``super().__init__()``, then ``self.save_hyperparameters()`` (so that
+    ``Cls.load_from_checkpoint(path)`` rebuilds them without Hydra), then
+    :meth:`_init_common`. Their hparams hold ``n_actions``, ``game``, ``model_name`` and plain
+    numbers only. They implement :meth:`forward` and, with automatic optimisation,
+    :meth:`_losses`.
+    """
+
+    MODEL_NAME: ClassVar[str] = ""
+
+    def _init_common(self) -> None:
+        """Validate the shared hparams, record ``model_name`` and build the accuracy metrics."""
+        n_actions, game = self.hparams["n_actions"], self.hparams["game"]
+        if not isinstance(n_actions, int) or n_actions < 1:
+            raise ValueError(f"n_actions must be a positive int, got {n_actions!r}")
+        if game in GAMES and GAMES[game] != n_actions:
+            raise ValueError(
+                f"{game} has {GAMES[game]} actions, but the {self.MODEL_NAME} model was configured "
+                f"with n_actions={n_actions}"
+            )
+        # A second save_hyperparameters call adds to hparams and hparams_initial, so model_name
+        # reaches both the checkpoint and the logger; load_from_checkpoint drops it again because
+        # it is not a constructor argument.
+        self.save_hyperparameters({"model_name": self.MODEL_NAME})
+        self.train_acc = MulticlassAccuracy(num_classes=n_actions, average="micro")
+        self.val_acc = MulticlassAccuracy(num_classes=n_actions, average="micro")
+
+    # ----------------------------------------------------------------------------- inference
+    @staticmethod
+    def scale(obs: Tensor) -> Tensor:
+        """THE conversion of observations: uint8 (N, 4, 84, 84) -> float32 in [0, 1].
+
+        Raises TypeError on anything but uint8, so that an already scaled float tensor cannot be
+        divided by 255 a second time.
+        """
+        if obs.dtype != torch.uint8:
+            raise TypeError(f"observations must be uint8 frame stacks, got dtype {obs.dtype}")
+        return obs.float() / 255.0
+
+    def forward(self, obs: Tensor) -> Tensor:  # pragma: no cover - abstract
+        """uint8 (N, 4, 84, 84) -> action logits float (N, n_actions)."""
+        raise NotImplementedError
+
+    def predict_actions(self, obs: Tensor) -> Tensor:
+        """Greedy actions: uint8 (N, 4, 84, 84) -> int64 (N,), in eval mode without gradients.
+
+        The previous train/eval mode is restored afterwards.
+        """
+        was_training = self.training
+        self.eval()
+        try:
+            with torch.no_grad():
+                return self(obs.to(self.device)).argmax(dim=1)
+        finally:
+            self.train(was_training)
+
+    # ------------------------------------------------------------------------------ training
+    def _losses(self, batch: Batch) -> tuple[Tensor, Tensor, dict[str, Tensor]]:  # pragma: no cover
+        """One batch -> (total loss, logits (B, n_actions), named loss parts)."""
+        raise NotImplementedError
+
+    def _log_metrics(self, prefix: str, loss: Tensor, parts: dict[str, Tensor], logits: Tensor, y: Tensor) -> None:
+        """Log ``{prefix}/loss``, ``{prefix}/loss_<part>`` and ``{prefix}/acc``.
+
+        Train metrics are logged per step and val metrics per epoch; the names stay exactly as
+        given (``on_step`` and ``on_epoch`` together would add ``_step``/``_epoch`` suffixes).
+        """
+        train = prefix == "train"
+        opts = dict(on_step=train, on_epoch=not train, sync_dist=True, batch_size=y.shape[0])
+        self.log(f"{prefix}/loss", loss.detach(), prog_bar=True, **opts)
+        for name, value in parts.items():
+            self.log(f"{prefix}/loss_{name}", value.detach(), **opts)
+        acc = self.train_acc if train else self.val_acc
+        acc(logits.detach(), y)
+        self.log(f"{prefix}/acc", acc, prog_bar=not train, **opts)
+
+    def training_step(self, batch: Batch, batch_idx: int) -> Tensor:
+        loss, logits, parts = self._losses(batch)
+        self._log_metrics("train", loss, parts, logits, batch[1])
+        return loss
+
+    def validation_step(self, batch: Batch, batch_idx: int) -> Tensor:
+        loss, logits, parts = self._losses(batch)
+        self._log_metrics("val", loss, parts, logits, batch[1])
+        return loss
+
+    def _total_steps(self) -> int:
+        """All optimiser steps of the run (``trainer.estimated_stepping_batches``), as a finite int."""
+        total = self.trainer.estimated_stepping_batches
+        if not math.isfinite(total) or total < 1:
+            raise ValueError(
+                f"the cosine schedule needs a finite number of training steps, but the trainer "
+                f"estimates {total}; set max_epochs (or max_steps) and use a sized dataloader"
+            )
+        return int(total)
+
+    def configure_optimizers(self):
+        """Adam with the cosine-to-zero schedule over all training steps, stepped every step."""
+        opt = make_adam(self.parameters(), self.hparams["lr"])
+        sched = torch.optim.lr_scheduler.LambdaLR(opt, CosineToZero(self._total_steps()))
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step", "frequency": 1}}
+
+
+class VAEImitatorModule(ImitatorModule):
+    """Shared parts of the two VAE imitators: encoder, decoder, predictor, reconstruction images.
+
+    Subclasses call :meth:`_build_vae` after :meth:`_init_common`.
+    """
+
+    encoder: Encoder
+    decoder: Decoder
+    predictor: Predictor
+
+    def _build_vae(self, latent_dim: int, predictor_hidden: int = 32) -> None:
+        self.encoder = Encoder(latent_dim)
+        self.decoder = Decoder(latent_dim)
+        self.predictor = Predictor(latent_dim, self.hparams["n_actions"], predictor_hidden)
+        self._grid_batch: tuple[Tensor, Tensor] | None = None
+
+    def vae_pass(self, x: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """Scaled input (N, 4, 84, 84) float -> (z_mean, z_logvar, z, recon logits (N, 4, 84, 84))."""
+        mean, logvar = self.encoder(x)
+        z = sample_z(mean, logvar)
+        return mean, logvar, z, self.decoder(z)
+
+    def forward(self, obs: Tensor) -> Tensor:
+        """uint8 (N, 4, 84, 84) -> logits (N, n_actions), from the sampled z unless ``predict_from_mean``."""
+        mean, logvar = self.encoder(self.scale(obs))
+        z = mean if self.hparams["predict_from_mean"] else sample_z(mean, logvar)
+        return self.predictor(z)
+
+    def _keep_for_grid(self, batch_idx: int, x: Tensor, recon_logits: Tensor) -> None:
+        """Keep the first validation batch's first samples for :meth:`on_validation_epoch_end`."""
+        if batch_idx == 0:
+            n = N_GRID_SAMPLES
+            self._grid_batch = (x[:n].detach().cpu(), torch.sigmoid(recon_logits[:n].detach()).cpu())
+
+    def on_validation_epoch_end(self) -> None:
+        """Log ``val/reconstructions`` to every TensorBoard logger (not during the sanity check)."""
+        kept, self._grid_batch = self._grid_batch, None
+        if kept is None or self.trainer.sanity_checking:
+            return
+        grid = make_recon_grid(*kept)
+        for logger in self.loggers:
+            if isinstance(logger, TensorBoardLogger):
+                logger.experiment.add_image("val/reconstructions", grid, self.global_step)

@@ -1,0 +1,129 @@
+"""The lockstep rollout loop shared by data generation and Algorithm-1 evaluation.
+
+Many slots of an :class:`~bc_lightning.envs.AtariVecEnv` play episodes side by side. At every
+step the player is called once on the whole batch of observations (one forward pass), and so is
+every observer (for evaluation: each imitator). When a slot's episode ends, the next pending
+episode starts in it, so the batch stays full until the queue runs dry.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bc_lightning.envs import AtariVecEnv
+from bc_lightning.players.base import Player
+
+log = logging.getLogger(__name__)
+
+#: An observer maps the batch of observations uint8 (n_envs, 4, 84, 84) to int64 (n_envs,).
+Observer = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """One episode to play: its index in the dataset or evaluation, its seed, and its random start."""
+
+    index: int
+    seed: int
+    random_actions: int
+
+
+@dataclass
+class Episode:
+    """What one slot recorded. Per-step arrays have length L (the recorded steps).
+
+    ``prefix``: uint8 (3, 84, 84), the three frames before the first recorded one (zeros after a
+    reset, or the last frames of the random phase). ``frames``: uint8 (L, 84, 84), the newest frame
+    of each observation the player acted on, so the stack at step t is
+    ``concat(prefix, frames)[t : t + 4]``. ``selected``/``taken``: int64; ``repeated``: bool;
+    ``reward``: float32 raw; ``lives``: int16; ``extras[name]``: int64 per observer.
+    """
+
+    spec: EpisodeSpec
+    prefix: np.ndarray
+    frames: list[np.ndarray] = field(default_factory=list)
+    selected: list[int] = field(default_factory=list)
+    taken: list[int] = field(default_factory=list)
+    repeated: list[bool] = field(default_factory=list)
+    reward: list[float] = field(default_factory=list)
+    lives: list[int] = field(default_factory=list)
+    extras: dict[str, list[int]] = field(default_factory=dict)
+    truncated: bool = False
+
+    def __len__(self) -> int:
+        return len(self.selected)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        out = {
+            "selected": np.asarray(self.selected, np.int64),
+            "taken": np.asarray(self.taken, np.int64),
+            "repeated": np.asarray(self.repeated, bool),
+            "reward": np.asarray(self.reward, np.float32),
+            "lives": np.asarray(self.lives, np.int16),
+        }
+        for k, v in self.extras.items():
+            out[k] = np.asarray(v, np.int64)
+        return out
+
+
+def rollout(
+    env: AtariVecEnv,
+    player: Player,
+    specs: Sequence[EpisodeSpec],
+    on_end: Callable[[Episode], None],
+    *,
+    observers: dict[str, Observer] | None = None,
+    keep_frames: bool = True,
+) -> int:
+    """Play every spec to its end; call ``on_end`` with each finished :class:`Episode`.
+
+    Returns the number of agent steps recorded. Episodes end in any order; each depends on its
+    own spec only, so the result per episode does not depend on how the queue was scheduled.
+    """
+    observers = observers or {}
+    queue = list(specs)[::-1]
+    episodes: list[Episode | None] = [None] * env.n_envs
+    steps = 0
+
+    def start(slot: int) -> None:
+        spec = queue.pop()
+        env.begin(slot, spec.seed, spec.random_actions)
+        episodes[slot] = Episode(spec=spec, prefix=env.obs[slot, :3].copy(), extras={k: [] for k in observers})
+
+    for slot in range(env.n_envs):
+        if queue:
+            start(slot)
+    while env.active.any():
+        obs = env.obs
+        active = np.flatnonzero(env.active)
+        selected = np.zeros(env.n_envs, np.int64)
+        # Inactive slots hold stale observations; the batch keeps its size so that a slot's
+        # result never depends on how many neighbours are still playing.
+        selected[:] = player.act(obs)
+        extra = {k: f(obs) for k, f in observers.items()}
+        for i in active:
+            ep = episodes[i]
+            if keep_frames:
+                ep.frames.append(obs[i, -1].copy())
+            ep.selected.append(int(selected[i]))
+            for k, v in extra.items():
+                ep.extras[k].append(int(v[i]))
+        res = env.step(selected)
+        steps += len(active)
+        for i in active:
+            ep = episodes[i]
+            ep.taken.append(int(res.taken[i]))
+            ep.repeated.append(bool(res.repeated[i]))
+            ep.reward.append(float(res.reward[i]))
+            ep.lives.append(int(res.lives[i]))
+            if res.done[i]:
+                ep.truncated = bool(res.truncated[i])
+                episodes[i] = None
+                on_end(ep)
+                if queue:
+                    start(i)
+    return steps

@@ -1,0 +1,16 @@
+model_checkpoint:
+  _target_: lightning.pytorch.callbacks.ModelCheckpoint
+  dirpath: ${paths.output_dir}/checkpoints
+  filename: best-epoch{epoch:02d}
+  monitor: val/acc
+  mode: max
+  save_last: true
+  save_top_k: 1
+  auto_insert_metric_name: false
+lr_monitor:
+  _target_: lightning.pytorch.callbacks.LearningRateMonitor
+  logging_interval: step
+progress_bar:
+  _target_: lightning.pytorch.callbacks.RichProgressBar
+finite_guard:
+  _target_: bc_lightning.callbacks.FiniteLossGuard

@@ -1,0 +1,1 @@
+# No callbacks at all (for a bare fast_dev_run).

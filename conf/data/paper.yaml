@@ -1,0 +1,20 @@
+# SPEC section 3: 300 trajectories, 200 normal starts, 50 after 75 and 50 after 100 random actions.
+cache_root: ${paths.cache_dir}/datasets
+n_envs: 16            # environments stepped in lockstep during generation
+verify: full          # full: checksums on open; size: sizes only; none
+protocol:
+  trajectories: 300
+  # A cycle of [random_actions, share]: 4 normal, 1 after 75, 1 after 100 -> 200/50/50 of 300.
+  conditions: [[0, 4], [75, 1], [100, 1]]
+  sticky_p: 0.25
+  terminal_on_life_loss: true
+  max_steps: 27000    # cap on recorded steps per trajectory
+  seed: 0             # each trajectory's seed derives from (seed, index)
+split:
+  val_fraction: 0.2   # by trajectory, stratified by start condition: 160+40+40 / 40+10+10
+  seed: 0
+train_trajectories: null   # Fig. 3: a seeded subset, or more trajectories generated when larger
+batch_size: 32
+num_workers: 0
+pin_memory: false
+shuffle_seed: 0

@@ -1,0 +1,43 @@
+"""Shared fixtures: real games, tiny budgets."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+# Tests never touch the network, and 2 cores are shared by the whole suite.
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "2")
+
+REPO = Path(__file__).resolve().parents[1]
+PAPER_WEIGHTS = REPO.parent / "shared" / "paper" / "weights"
+
+#: The tiny protocol used by data tests: 18 trajectories keep the 4:1:1 mix (12/3/3).
+TINY_TRAJ = 18
+
+
+@pytest.fixture(scope="session")
+def breakout_player():
+    from bc_lightning.players import load_embedded
+
+    return load_embedded("Breakout")
+
+
+@pytest.fixture(scope="session")
+def tiny_protocol():
+    from bc_lightning.data.protocol import Protocol
+
+    # Short random phases keep the test fast while still crossing life losses.
+    return Protocol(trajectories=TINY_TRAJ, conditions=((0, 4), (30, 1), (45, 1)), max_steps=400)
+
+
+@pytest.fixture(scope="session")
+def tiny_dataset(tmp_path_factory, breakout_player, tiny_protocol):
+    """A real Breakout dataset generated once per session: (reader, info, cache_root)."""
+    from bc_lightning.data.generate import ensure_dataset
+
+    root = tmp_path_factory.mktemp("cache")
+    reader, info = ensure_dataset("Breakout", breakout_player, tiny_protocol, root, n_envs=6)
+    return reader, info, root

@@ -1,0 +1,175 @@
+"""Generation, storage and the DataModule, on real Breakout data with small counts."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bc_lightning.data.datamodule import AtariDataModule, split_trajectories, subset_trajectories
+from bc_lightning.data.generate import ensure_dataset
+from bc_lightning.data.protocol import Protocol
+from bc_lightning.data.store import DatasetError, DatasetReader
+from bc_lightning.envs import AtariVecEnv
+from bc_lightning.players import RandomPlayer
+
+from .conftest import TINY_TRAJ
+
+
+def _checksums(reader: DatasetReader) -> list[tuple[str, str]]:
+    return [(r["frames_sha256"], r["labels_sha256"]) for r in reader.records]
+
+
+def test_protocol_mix_and_seeds():
+    p = Protocol()
+    specs = p.specs()
+    counts = {m: sum(s.random_actions == m for s in specs) for m in (0, 75, 100)}
+    assert counts == {0: 200, 75: 50, 100: 50}
+    assert len({s.seed for s in specs}) == 300
+    assert p.spec(123) == specs[123], "any trajectory can be regenerated alone"
+    assert Protocol(trajectories=900).digest() == p.digest(), "extending keeps the same dataset"
+    assert Protocol(sticky_p=0.0).digest() != p.digest()
+
+
+def test_generation_is_deterministic(tiny_dataset, breakout_player, tiny_protocol, tmp_path):
+    reader, info, _ = tiny_dataset
+    again, _ = ensure_dataset("Breakout", breakout_player, tiny_protocol, tmp_path, n_envs=4)
+    assert _checksums(again) == _checksums(reader)
+    a = Path(reader.root, "manifest.json").read_bytes()
+    b = Path(again.root, "manifest.json").read_bytes()
+    assert a == b, "same config, seed and player give the same bytes"
+    s = info["summary"]
+    assert s["trajectories"] == TINY_TRAJ
+    assert s["conditions"]["0"]["trajectories"] == 12
+    assert 0.15 < s["repeated_share"] < 0.35
+
+
+def test_stacks_are_the_observations_the_player_saw(tiny_dataset, breakout_player, tiny_protocol):
+    """Replaying each trajectory from its seed alone reproduces every stored stack and label."""
+    reader, _, _ = tiny_dataset
+    env = AtariVecEnv("Breakout", 1, sticky_p=tiny_protocol.sticky_p, max_steps=tiny_protocol.max_steps)
+    checked_prefix = 0
+    for rec in reader.records[:8]:
+        tr = reader.trajectory(rec["index"])
+        env.begin(0, rec["seed"], rec["random_actions"])
+        if rec["random_actions"] == 0:
+            assert not reader.stack(rec["index"], 0)[:3].any(), "zeros after a reset"
+        else:
+            checked_prefix += int(reader.stack(rec["index"], 0)[:3].any())
+        for t in range(rec["length"]):
+            assert np.array_equal(reader.stack(rec["index"], t), env.obs[0]), (rec["index"], t)
+            assert breakout_player.act(env.obs[:1])[0] == tr.labels["selected"][t]
+            res = env.step(tr.labels["selected"][t : t + 1].astype(np.int64))
+            assert res.taken[0] == tr.labels["taken"][t]
+            assert res.repeated[0] == tr.labels["repeated"][t]
+        assert not env.active[0]
+    assert checked_prefix > 0, "random-phase frames are in the first stacks"
+
+
+def test_kill_and_resume_gives_the_same_bytes(tiny_dataset, tmp_path):
+    reader, _, _ = tiny_dataset
+    cache = tmp_path / "killed"
+    cmd = [
+        sys.executable, "-m", "bc_lightning.generate", "game=Breakout", f"paths.cache_dir={cache}",
+        f"data.protocol.trajectories={TINY_TRAJ}", "data.protocol.conditions=[[0,4],[30,1],[45,1]]",
+        "data.protocol.max_steps=400", "data.n_envs=3", f"hydra.run.dir={tmp_path / 'run'}",
+    ]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    tdir = cache / "datasets" / Path(reader.root).name / "trajectories"
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(tdir.glob("*.json"))) < 4:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    committed = len(list(tdir.glob("*.json")))
+    assert 0 < committed < TINY_TRAJ, "the kill landed mid-generation"
+    assert not (tdir.parent / "manifest.json").exists(), "an unfinished dataset has no manifest"
+    with pytest.raises(DatasetError, match="manifest.json does not exist"):
+        DatasetReader(tdir.parent)
+    subprocess.run(cmd, check=True, capture_output=True)
+    resumed = DatasetReader(tdir.parent)
+    assert _checksums(resumed) == _checksums(reader)
+    assert (tdir.parent / "manifest.json").read_bytes() == (Path(reader.root) / "manifest.json").read_bytes()
+
+
+def test_corrupt_truncated_and_wrong_dataset_refused(tiny_dataset, tmp_path):
+    import shutil
+
+    reader, _, _ = tiny_dataset
+    copy = tmp_path / "copy"
+    shutil.copytree(reader.root, copy)
+    DatasetReader(copy, game="Breakout", player_identity=reader.manifest["player"]["identity"])
+    with pytest.raises(DatasetError, match="holds Breakout data, but Pong was asked for"):
+        DatasetReader(copy, game="Pong")
+    with pytest.raises(DatasetError, match="not by the configured player"):
+        DatasetReader(copy, player_identity="someoneelse")
+    frames = copy / "trajectories" / "00003.frames.npy"
+    data = bytearray(frames.read_bytes())
+    data[-500] ^= 0xFF
+    frames.write_bytes(bytes(data))
+    with pytest.raises(DatasetError, match="00003.frames.npy is corrupt"):
+        DatasetReader(copy)
+    frames.write_bytes(bytes(data[:-7056]))
+    with pytest.raises(DatasetError, match="00003.frames.npy is truncated"):
+        DatasetReader(copy, verify="size")
+    shutil.copy(Path(reader.root) / "trajectories" / "00003.frames.npy", frames)
+    (copy / "trajectories" / "00005.labels.npy").unlink()
+    with pytest.raises(DatasetError, match="00005.labels.npy is missing"):
+        DatasetReader(copy, verify="size")
+    (copy / "manifest.json").write_text("{not json")
+    with pytest.raises(DatasetError, match="manifest.json is corrupt"):
+        DatasetReader(copy)
+
+
+def test_other_player_gets_its_own_dataset(tiny_dataset, tiny_protocol):
+    reader, _, root = tiny_dataset
+    other, _ = ensure_dataset("Breakout", RandomPlayer(4, 0), Protocol(trajectories=6, max_steps=50), root, n_envs=3)
+    assert other.root != reader.root
+
+
+def test_split_counts_paper_protocol():
+    recs = [{"index": s.index, "random_actions": s.random_actions} for s in Protocol().specs()]
+    train, val = split_trajectories(recs, base=300)
+    by = lambda idx: [sum(recs[i]["random_actions"] == m for i in idx) for m in (0, 75, 100)]  # noqa: E731
+    assert by(train) == [160, 40, 40] and by(val) == [40, 10, 10]
+    assert not set(train) & set(val)
+    more = recs + [{"index": 300 + i, "random_actions": Protocol().random_actions(300 + i)} for i in range(600)]
+    train9, val9 = split_trajectories(more, base=300)
+    assert val9 == val and len(train9) == 840, "Fig. 3: validation stays the same"
+    sub = subset_trajectories(recs, train, 60)
+    assert len(sub) == 60 and by(sub) == [40, 10, 10] and set(sub) <= set(train)
+
+
+def test_too_few_trajectories_for_split():
+    recs = [{"index": i, "random_actions": 0} for i in range(3)]
+    with pytest.raises(DatasetError, match="has 3 trajectories, but the split needs 300"):
+        split_trajectories(recs, base=300)
+
+
+def test_datamodule_batches_and_ddp_shards(tiny_dataset):
+    from types import SimpleNamespace
+
+    reader, _, _ = tiny_dataset
+    dm = AtariDataModule(reader, base_trajectories=TINY_TRAJ, batch_size=32)
+    c = dm.counts()
+    assert c["val_trajectories"] == 4 and c["train_trajectories"] == 14
+    obs, act = next(iter(dm.train_dataloader()))
+    assert obs.shape == (32, 4, 84, 84) and str(obs.dtype) == "torch.uint8" and str(act.dtype) == "torch.int64"
+    seen = []
+    for rank in (0, 1):
+        dm.trainer = SimpleNamespace(world_size=2, global_rank=rank)
+        loader = dm.train_dataloader()
+        seen.append([i for b in loader.sampler for i in b])
+    dm.trainer = None
+    a, b = set(seen[0]), set(seen[1])
+    assert not a & b, "ranks train on disjoint samples"
+    assert len(a) == len(b) and len(a | b) >= len(dm.train_set) - 1
+    # A rank's batch is read from disk on demand: the dataset object holds no frames.
+    assert sum(np.asarray(v).nbytes for v in vars(dm.train_set).values() if isinstance(v, np.ndarray)) < 1e6

@@ -1,0 +1,108 @@
+"""The environment factory gives SB3's observations bit for bit, with our sticky and random starts."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from stable_baselines3.common.env_util import make_atari_env
+from stable_baselines3.common.vec_env import VecFrameStack
+
+from bc_lightning.envs import AtariVecEnv, make_env
+from bc_lightning.games import GAMES, UnknownGameError, check_game
+
+
+@pytest.mark.parametrize("game", ["Breakout", "Pong", "MsPacman"])
+def test_parity_with_sb3(game):
+    """Our stacks equal make_atari_env + VecFrameStack(4) fed the same taken actions, step for step."""
+    ours = AtariVecEnv(game, 1, sticky_p=0.25)
+    rng = np.random.default_rng(7)
+    compared = repeats = 0
+    for seed, n_random in [(3, 40), (11, 0), (5, 120), (8, 0), (21, 60), (2, 0), (13, 10)]:
+        ours.begin(0, seed, n_random=n_random)
+        sb3 = VecFrameStack(make_atari_env(f"{game}NoFrameskip-v4", n_envs=1, seed=seed), 4)
+        obs = sb3.reset()
+        for a in ours.random_actions[0]:
+            obs, _, _, _ = sb3.step(np.array([a]))
+        assert np.array_equal(obs[0].transpose(2, 0, 1), ours.obs[0]), "after the random phase"
+        for _ in range(120):
+            res = ours.step(rng.integers(0, ours.n_actions, size=1))
+            obs, reward, done, info = sb3.step(res.taken[:1])
+            repeats += int(res.repeated[0])
+            assert reward[0] == np.sign(res.reward[0])
+            assert done[0] == res.done[0]
+            if res.done[0]:
+                break
+            assert np.array_equal(obs[0].transpose(2, 0, 1), ours.obs[0])
+            compared += 1
+        sb3.close()
+    assert compared >= 200
+    assert repeats > 0
+
+
+def test_sticky_actions_and_selected_vs_taken():
+    env = AtariVecEnv("Pong", 2, sticky_p=0.25)
+    env.begin(0, 1)
+    env.begin(1, 2)
+    sel = np.array([2, 3])
+    taken, rep = [], []
+    prev = None
+    for k in range(400):
+        res = env.step(sel if k % 2 else sel[::-1].copy())
+        taken.append(res.taken[0])
+        rep.append(res.repeated[0])
+        s = (sel if k % 2 else sel[::-1])[0]
+        if res.repeated[0]:
+            assert res.taken[0] == prev
+        else:
+            assert res.taken[0] == s
+        prev = res.taken[0]
+    assert not rep[0], "the first step has no previous action to repeat"
+    assert 0.18 < np.mean(rep) < 0.32
+
+
+def test_terminal_on_life_loss_switch():
+    """On: the trajectory ends at the first life loss. Off: it goes on with fewer lives."""
+    on = AtariVecEnv("Breakout", 1, sticky_p=0.0)
+    on.begin(0, 4)
+    rng = np.random.default_rng(0)
+    lives = []
+    while on.active[0]:
+        lives.append(on.step(rng.integers(0, 4, size=1)).lives[0])
+    assert lives[-1] == lives[0] - 1 and len(set(lives[:-1])) == 1
+
+    off = AtariVecEnv("Breakout", 1, sticky_p=0.0, terminal_on_life_loss=False, max_steps=600)
+    off.begin(0, 4)
+    seen = set()
+    while off.active[0]:
+        seen.add(int(off.step(rng.integers(0, 4, size=1)).lives[0]))
+    assert len(seen) > 1
+
+
+def test_same_seed_same_trajectory():
+    def play(seed):
+        env = AtariVecEnv("Breakout", 1)
+        env.begin(0, seed, n_random=20)
+        frames = [env.obs[0].copy()]
+        while env.active[0]:
+            env.step(np.array([1]))
+            frames.append(env.obs[0].copy())
+        return np.stack(frames)
+
+    assert np.array_equal(play(9), play(9))
+    assert not np.array_equal(play(9), play(10))
+
+
+def test_unknown_game_lists_the_eight():
+    with pytest.raises(UnknownGameError) as e:
+        check_game("Tetris")
+    for g in GAMES:
+        assert g in str(e.value)
+    with pytest.raises(UnknownGameError):
+        make_env("breakout")
+
+
+def test_out_of_range_action_refused():
+    env = AtariVecEnv("Breakout", 1)
+    env.begin(0, 0)
+    with pytest.raises(ValueError, match="outside Breakout's 4 actions"):
+        env.step(np.array([4]))

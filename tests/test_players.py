@@ -1,0 +1,116 @@
+"""Players: the three sources, SB3 algorithms, bad input, and the shipped players' skill."""
+
+from __future__ import annotations
+
+import zipfile
+
+import numpy as np
+import pytest
+from hydra.utils import instantiate
+from omegaconf import OmegaConf
+
+from bc_lightning.envs import make_sb3_vec_env
+from bc_lightning.players import PlayerLoadError, RandomPlayer, load_embedded, load_file, load_hub
+from bc_lightning.players.score import score_player
+from bc_lightning.players.sb3 import EMBEDDED_DIR, hub_repo
+
+
+@pytest.mark.parametrize("game", ["Breakout", "Pong"])
+def test_embedded_player_beats_random(game):
+    """Same seeds, bounded steps: the shipped player earns clearly more than a random one."""
+    player = load_embedded(game)
+    assert player.n_actions == {"Breakout": 4, "Pong": 6}[game]
+    ours = score_player(player, game, episodes=4, seed=123, max_steps=1200)
+    rand = score_player(RandomPlayer(player.n_actions, 123), game, episodes=4, seed=123, max_steps=1200)
+    margin = {"Breakout": 5.0, "Pong": 5.0}[game]
+    assert ours.mean() > rand.mean() + margin, (ours, rand)
+
+
+def test_default_player_config_is_embedded():
+    from hydra import compose, initialize_config_dir
+
+    from bc_lightning import conf_dir
+
+    with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+        cfg = compose("train", overrides=["game=Pong"])
+    assert cfg.player._target_.endswith("load_embedded")
+    player = instantiate(cfg.player)
+    assert player.n_actions == 6
+
+
+def _save(algo_cls, path, **kw):
+    venv = make_sb3_vec_env("Breakout", 1, 0)
+    model = algo_cls("CnnPolicy", venv, device="cpu", **kw)
+    model.save(path)
+    venv.close()
+    return path
+
+
+@pytest.mark.parametrize("algo", ["DQN", "A2C", "PPO", "QRDQN"])
+def test_file_player_any_sb3_algorithm(tmp_path, algo):
+    import stable_baselines3 as sb3
+    import sb3_contrib
+
+    cls = getattr(sb3, algo, None) or getattr(sb3_contrib, algo)
+    kw = {"buffer_size": 100} if algo in ("DQN", "QRDQN") else {}
+    path = _save(cls, tmp_path / f"{algo}.zip", **kw)
+    player = load_file(str(path), "Breakout")
+    obs = np.random.default_rng(0).integers(0, 255, (5, 4, 84, 84), dtype=np.uint8)
+    a = player.act(obs)
+    assert a.shape == (5,) and a.dtype == np.int64 and (a >= 0).all() and (a < 4).all()
+    assert np.array_equal(a, player.act(obs)), "greedy means deterministic"
+
+
+def test_wrong_action_count_names_both(tmp_path):
+    with pytest.raises(PlayerLoadError, match=r"emits 4 actions, but Pong has 6"):
+        load_file(str(EMBEDDED_DIR / "Breakout.zip"), "Pong")
+
+
+def test_wrong_observation_space_refused(tmp_path):
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+
+    model = PPO("MlpPolicy", gym.make("CartPole-v1"), device="cpu")
+    model.save(tmp_path / "cartpole.zip")
+    with pytest.raises(PlayerLoadError, match=r"expects observations of shape \(4,\)|action space"):
+        load_file(str(tmp_path / "cartpole.zip"), "Breakout")
+
+
+def test_missing_and_corrupt_zip_name_the_file(tmp_path):
+    with pytest.raises(PlayerLoadError, match="nothere.zip does not exist"):
+        load_file(str(tmp_path / "nothere.zip"), "Breakout")
+    bad = tmp_path / "truncated.zip"
+    bad.write_bytes((EMBEDDED_DIR / "Breakout.zip").read_bytes()[:100_000])
+    with pytest.raises(PlayerLoadError, match="truncated.zip"):
+        load_file(str(bad), "Breakout")
+    notsb3 = tmp_path / "other.zip"
+    with zipfile.ZipFile(notsb3, "w") as z:
+        z.writestr("hello.txt", "hi")
+    with pytest.raises(PlayerLoadError, match="other.zip is not an SB3 model zip"):
+        load_file(str(notsb3), "Breakout")
+
+
+def test_hub_offline_fails_fast_with_alternatives(tmp_path, monkeypatch):
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+    with pytest.raises(PlayerLoadError) as e:
+        load_hub("Breakout", cache_dir=str(tmp_path / "empty"))
+    assert "player=file" in str(e.value) and "player=embedded" in str(e.value)
+
+
+def test_hub_player_from_local_cache_in_hub_layout(tmp_path, monkeypatch):
+    """A zip laid out as huggingface_hub caches it loads through player=hub, with no network."""
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+    repo_id, filename = hub_repo("Breakout")
+    repo_dir = tmp_path / "hub" / ("models--" + repo_id.replace("/", "--"))
+    rev = "0123456789abcdef0123456789abcdef01234567"
+    snap = repo_dir / "snapshots" / rev
+    snap.mkdir(parents=True)
+    (repo_dir / "refs").mkdir()
+    (repo_dir / "refs" / "main").write_text(rev)
+    from stable_baselines3 import DQN
+
+    _save(DQN, snap / filename, buffer_size=100)
+    cfg = OmegaConf.create({"_target_": "bc_lightning.players.load_hub", "game": "Breakout",
+                            "cache_dir": str(tmp_path / "hub")})
+    player = instantiate(cfg)
+    assert player.n_actions == 4 and player.algo == "dqn"
