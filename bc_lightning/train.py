@@ -96,7 +96,7 @@ def train(cfg: DictConfig) -> dict:
     best = float(ckpt_cb.best_model_score) if ckpt_cb is not None and ckpt_cb.best_model_score is not None else None
     results = {
         "game": game,
-        "model": str(cfg.model.model_name) if "model_name" in cfg.model else str(cfg.model._target_),
+        "model": str(model.hparams.get("model_name", type(model).__name__)),
         "player": {"name": player.name, "identity": player.identity},
         "dataset": {"dir": data_info["dataset_dir"], **dm.counts()},
         "val_acc_final": metrics.get("val/acc"),

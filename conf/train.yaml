@@ -8,6 +8,8 @@ defaults:
   - trainer: default
   - callbacks: default
   - logger: tensorboard
+  - eval@eval.interpolatory: interpolatory
+  - eval@eval.extrapolatory: extrapolatory
   - _self_
   - optional game_model: ${game}_${model}   # per-game model overrides (e.g. Pong's CNN)
   - experiment: null
@@ -15,6 +17,7 @@ defaults:
   - debug: null
 
 seed: 0
+epochs: 20             # the paper's 20 (each stage of the Separate VAE gets this many)
 ckpt_path: null        # "last" resumes the run in hydra.run.dir from checkpoints/last.ckpt
 tags: []
 optimized_metric: val/acc

@@ -204,7 +204,7 @@ class StageCheckpoint(Callback):
 
     def setup(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
         if not isinstance(pl_module, SeparateVAE):
-            log.warning("StageCheckpoint does nothing for a %s (only SeparateVAE has stages)", type(pl_module).__name__)
+            log.debug("StageCheckpoint does nothing for a %s (only SeparateVAE has stages)", type(pl_module).__name__)
 
     def on_train_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
         if not isinstance(pl_module, SeparateVAE):

@@ -14,3 +14,18 @@ progress_bar:
   _target_: lightning.pytorch.callbacks.RichProgressBar
 finite_guard:
   _target_: bc_lightning.callbacks.FiniteLossGuard
+stage_checkpoint:   # keeps the Separate VAE's stage-1 checkpoint; a no-op for the other models
+  _target_: bc_lightning.models.separate.StageCheckpoint
+  dirpath: ${paths.output_dir}/checkpoints
+algorithm1:
+  _target_: bc_lightning.evaluation.callback.Algorithm1Callback
+  player: ${player}
+  game: ${game.name}
+  conditions:
+    interpolatory: ${eval.interpolatory}
+    extrapolatory: ${eval.extrapolatory}
+  n_envs: 16
+  every_n_epochs: 0        # e.g. 5: a cheap evaluation every 5 epochs
+  periodic_episodes: 30
+  output_dir: ${paths.output_dir}
+  force: false

@@ -8,6 +8,6 @@ vae_lr: 1.0e-4
 vae_l2: 1.0e-6
 pred_lr: 1.0e-2
 pred_l2: 1.0e-6
-vae_epochs: 20
-predictor_epochs: 20
+vae_epochs: ${epochs}
+predictor_epochs: ${epochs}
 predict_from_mean: false

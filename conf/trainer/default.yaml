@@ -1,6 +1,6 @@
 _target_: lightning.pytorch.Trainer
 default_root_dir: ${paths.output_dir}
-max_epochs: 20
+max_epochs: ${epochs}
 accelerator: auto
 devices: 1
 precision: 32-true

@@ -1,0 +1,1 @@
+"""Algorithm 1: imitation accuracy measured by playing."""

@@ -1,0 +1,193 @@
+"""The one evaluator: Algorithm 1 of the paper, batched, several imitators on the same episodes.
+
+For each episode: take M random actions; then at every step ask the player and every imitator
+for an action on the same observation, apply sticky actions (p = 0.25) to the *player's*
+choice, and step, until the episode ends at the first life loss. An episode's accuracy is the
+share of steps where the imitator's action equals the player's selected action; a condition's
+figure is the mean over episodes +/- two standard errors.
+"""
+
+from __future__ import annotations
+
+import csv
+import logging
+import time
+import warnings
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from bc_lightning.data.protocol import Protocol
+from bc_lightning.envs import AtariVecEnv
+from bc_lightning.games import n_actions
+from bc_lightning.players.base import Player, check_player_fits
+from bc_lightning.rollout import Episode, rollout
+
+log = logging.getLogger(__name__)
+
+
+class SeedOverlapError(ValueError):
+    """Evaluation episodes would replay training trajectories."""
+
+
+@dataclass(frozen=True)
+class Condition:
+    """A named start condition: ``episodes`` episodes cycling through ``conditions`` (as in
+    :class:`~bc_lightning.data.protocol.Protocol`), seeds derived from ``seed``."""
+
+    name: str
+    episodes: int
+    conditions: tuple[tuple[int, int], ...]
+    seed: int
+    sticky_p: float = 0.25
+    terminal_on_life_loss: bool = True
+    max_steps: int = 27_000
+
+    @classmethod
+    def from_config(cls, cfg) -> Condition:
+        return cls(
+            name=str(cfg.name), episodes=int(cfg.episodes),
+            conditions=tuple((int(c[0]), int(c[1])) for c in cfg.conditions), seed=int(cfg.seed),
+            sticky_p=float(cfg.sticky_p), terminal_on_life_loss=bool(cfg.terminal_on_life_loss),
+            max_steps=int(cfg.max_steps),
+        )
+
+    def protocol(self) -> Protocol:
+        return Protocol(trajectories=self.episodes, conditions=self.conditions, sticky_p=self.sticky_p,
+                        terminal_on_life_loss=self.terminal_on_life_loss, max_steps=self.max_steps, seed=self.seed)
+
+
+def check_seeds(cond: Condition, training_seeds: Iterable[int], *, force: bool = False) -> None:
+    """Refuse (or, with ``force``, warn loudly) when evaluation seeds overlap the training data's."""
+    overlap = {s.seed for s in cond.protocol().specs()} & set(int(s) for s in training_seeds)
+    if overlap:
+        msg = (f"{len(overlap)} of the {cond.name} evaluation seeds are seeds of training trajectories "
+               f"(e.g. {sorted(overlap)[:3]}): those episodes would replay training data. Pick another "
+               f"eval seed (eval.{cond.name}.seed=...), or pass force=true to evaluate anyway.")
+        if not force:
+            raise SeedOverlapError(msg)
+        warnings.warn(msg, stacklevel=2)
+        log.warning(msg)
+
+
+def imitator_observer(model: torch.nn.Module):
+    """Wrap an imitator (anything with ``predict_actions``) as a rollout observer."""
+
+    def observe(obs: np.ndarray) -> np.ndarray:
+        return model.predict_actions(torch.from_numpy(obs)).cpu().numpy()
+
+    return observe
+
+
+def evaluate(
+    player: Player,
+    imitators: Mapping[str, torch.nn.Module],
+    game: str,
+    cond: Condition,
+    *,
+    n_envs: int = 16,
+    training_seeds: Iterable[int] = (),
+    force: bool = False,
+) -> dict[str, dict]:
+    """Run one condition for all imitators on the same episodes. Returns, per imitator name:
+
+    ``mean``, ``se2``, ``episodes``, ``steps``, ``nonrepeated_mean``, ``player_score_mean``,
+    ``wall_time_s``, ``per_episode`` (list of dicts) and ``confusion`` (n_actions x n_actions
+    counts, rows = player's selected action, columns = imitator's).
+    """
+    na = n_actions(game)
+    check_player_fits(player, game, na)
+    for name, m in imitators.items():
+        got = int(getattr(m, "n_actions", getattr(getattr(m, "hparams", {}), "n_actions", na)))
+        if got != na:
+            raise ValueError(f"imitator {name!r} predicts {got} actions, but {game} has {na}.")
+    check_seeds(cond, training_seeds, force=force)
+    # The VAE imitators predict from a sampled z: fix the noise so a rerun gives the same numbers.
+    torch.manual_seed(cond.seed)
+    env = AtariVecEnv(game, min(n_envs, cond.episodes), sticky_p=cond.sticky_p,
+                      terminal_on_life_loss=cond.terminal_on_life_loss, max_steps=cond.max_steps)
+    episodes: list[Episode] = []
+    t0 = time.time()
+    steps = rollout(env, player, cond.protocol().specs(), episodes.append,
+                    observers={k: imitator_observer(m) for k, m in imitators.items()}, keep_frames=False)
+    wall = time.time() - t0
+    env.close()
+    episodes.sort(key=lambda e: e.spec.index)
+    out = {}
+    for name in imitators:
+        rows, conf = [], np.zeros((na, na), np.int64)
+        for ep in episodes:
+            a = ep.arrays()
+            hit = a[name] == a["selected"]
+            nonrep = ~a["repeated"]
+            np.add.at(conf, (a["selected"], a[name]), 1)
+            rows.append({
+                "episode": ep.spec.index, "seed": ep.spec.seed, "random_actions": ep.spec.random_actions,
+                "steps": len(ep), "accuracy": float(hit.mean()) if len(ep) else float("nan"),
+                "nonrepeated_accuracy": float(hit[nonrep].mean()) if nonrep.any() else float("nan"),
+                "player_score": float(a["reward"].sum()),
+            })
+        acc = np.array([r["accuracy"] for r in rows])
+        acc = acc[~np.isnan(acc)]
+        nr = np.array([r["nonrepeated_accuracy"] for r in rows])
+        out[name] = {
+            "condition": cond.name,
+            "mean": float(acc.mean()),
+            "se2": float(2 * acc.std(ddof=1) / np.sqrt(len(acc))) if len(acc) > 1 else float("nan"),
+            "episodes": len(rows),
+            "steps": int(steps),
+            "nonrepeated_mean": float(np.nanmean(nr)),
+            "player_score_mean": float(np.mean([r["player_score"] for r in rows])),
+            "wall_time_s": round(wall, 2),
+            "steps_per_s": round(steps / wall, 1),
+            "per_episode": rows,
+            "confusion": conf.tolist(),
+        }
+    return out
+
+
+def write_per_episode_csv(path: Path, results: Mapping[str, dict]) -> None:
+    """One row per (imitator, episode) for every condition in ``results[name][condition]``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["imitator", "condition", "episode", "seed", "random_actions", "steps", "accuracy",
+                    "nonrepeated_accuracy", "player_score"])
+        for name, conds in results.items():
+            for cname, res in conds.items():
+                for r in res["per_episode"]:
+                    w.writerow([name, cname, r["episode"], r["seed"], r["random_actions"], r["steps"],
+                                f"{r['accuracy']:.6f}", f"{r['nonrepeated_accuracy']:.6f}", r["player_score"]])
+
+
+def confusion_figure(conf: np.ndarray, labels: list[str], title: str):
+    """A matplotlib figure of a row-normalised confusion matrix (rows: player, cols: imitator)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    conf = np.asarray(conf, float)
+    norm = conf / np.maximum(conf.sum(1, keepdims=True), 1)
+    fig, ax = plt.subplots(figsize=(1.0 + 0.6 * len(labels), 0.8 + 0.6 * len(labels)), dpi=100)
+    ax.imshow(norm, vmin=0, vmax=1, cmap="Blues")
+    ax.set_xticks(range(len(labels)), labels, rotation=60, ha="right", fontsize=7)
+    ax.set_yticks(range(len(labels)), labels, fontsize=7)
+    ax.set_xlabel("imitator")
+    ax.set_ylabel("player (selected)")
+    ax.set_title(title, fontsize=8)
+    for i in range(len(labels)):
+        for j in range(len(labels)):
+            if conf[i, j]:
+                ax.text(j, i, f"{norm[i, j]:.2f}", ha="center", va="center", fontsize=6,
+                        color="white" if norm[i, j] > 0.5 else "black")
+    fig.tight_layout()
+    return fig
+
+
+def summary_row(res: dict) -> dict:
+    """The fields that results.json keeps per condition (per-episode rows go to the CSV)."""
+    return {k: v for k, v in res.items() if k != "per_episode"}

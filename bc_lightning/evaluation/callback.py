@@ -1,0 +1,105 @@
+"""Algorithm 1 as a Lightning callback: both conditions at the end of fit, optionally a cheap
+version every N epochs; results go to TensorBoard, a CSV and the run's results.json."""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import replace
+from pathlib import Path
+
+import lightning as L
+
+from bc_lightning.evaluation.algorithm1 import (
+    Condition,
+    confusion_figure,
+    evaluate,
+    summary_row,
+    write_per_episode_csv,
+)
+from bc_lightning.players.base import Player
+
+log = logging.getLogger(__name__)
+
+
+def action_labels(game: str) -> list[str]:
+    from bc_lightning.envs import make_env
+
+    env = make_env(game)
+    labels = env.unwrapped.get_action_meanings()
+    env.close()
+    return labels
+
+
+def log_condition(trainer: L.Trainer, prefix: str, res: dict, labels: list[str], step: int) -> None:
+    """Scalars ``{prefix}/acc`` etc. and the confusion matrix image, on every logger that takes them."""
+    scalars = {f"{prefix}/acc": res["mean"], f"{prefix}/acc_se2": res["se2"],
+               f"{prefix}/acc_nonrepeated": res["nonrepeated_mean"],
+               f"{prefix}/player_score": res["player_score_mean"], f"{prefix}/steps": float(res["steps"])}
+    for lg in trainer.loggers:
+        lg.log_metrics(scalars, step=step)
+        exp = getattr(lg, "experiment", None)
+        if hasattr(exp, "add_figure"):
+            exp.add_figure(f"{prefix}/confusion", confusion_figure(res["confusion"], labels, prefix), global_step=step)
+
+
+class Algorithm1Callback(L.Callback):
+    """Evaluate the module being trained by playing (Algorithm 1).
+
+    Args:
+        player: the player that drives the game (the one the data came from).
+        game: the game's name.
+        conditions: name -> condition config (``interpolatory``, ``extrapolatory``).
+        n_envs: environments in lockstep.
+        every_n_epochs: also run a cheap version every N epochs (0: never), with
+            ``periodic_episodes`` episodes per condition, logged under ``eval_periodic/``.
+        output_dir: where the per-episode CSV and confusion PNGs go (default: the trainer's root).
+        force: evaluate even if episode seeds overlap training seeds (warns loudly).
+    """
+
+    def __init__(self, player: Player, game: str, conditions: dict, n_envs: int = 16, every_n_epochs: int = 0,
+                 periodic_episodes: int = 30, output_dir: str | None = None, force: bool = False) -> None:
+        self.player = player
+        self.game = game
+        self.conditions = [Condition.from_config(c) for c in conditions.values()]
+        self.n_envs = n_envs
+        self.every_n_epochs = every_n_epochs
+        self.periodic_episodes = periodic_episodes
+        self.output_dir = output_dir
+        self.force = force
+        self.results: dict = {}
+        self._labels: list[str] | None = None
+
+    def _run(self, trainer: L.Trainer, pl_module: L.LightningModule, conds: list[Condition], prefix: str) -> dict:
+        name = str(pl_module.hparams.get("model_name", "imitator"))
+        dm = trainer.datamodule
+        seeds = [r["seed"] for r in dm.reader.records] if dm is not None and hasattr(dm, "reader") else []
+        self._labels = self._labels or action_labels(self.game)
+        out = {}
+        for cond in conds:
+            res = evaluate(self.player, {name: pl_module}, self.game, cond, n_envs=self.n_envs,
+                           training_seeds=seeds, force=self.force)[name]
+            log_condition(trainer, f"{prefix}/{cond.name}", res, self._labels, trainer.global_step)
+            log.info("%s %s: %.2f%% +- %.2f (%d episodes, %d steps, %.0f s)", prefix, cond.name, 100 * res["mean"],
+                     100 * res["se2"], res["episodes"], res["steps"], res["wall_time_s"])
+            out[cond.name] = res
+        return out
+
+    def on_train_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        n = self.every_n_epochs
+        if not n or not trainer.is_global_zero or (trainer.current_epoch + 1) % n or trainer.sanity_checking:
+            return
+        conds = [replace(c, episodes=min(c.episodes, self.periodic_episodes)) for c in self.conditions]
+        self._run(trainer, pl_module, conds, "eval_periodic")
+
+    def on_fit_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        if not trainer.is_global_zero:
+            return
+        res = self._run(trainer, pl_module, self.conditions, "eval")
+        out = Path(self.output_dir or trainer.default_root_dir)
+        name = str(pl_module.hparams.get("model_name", "imitator"))
+        write_per_episode_csv(out / "eval_per_episode.csv", {name: res})
+        for cname, r in res.items():
+            fig = confusion_figure(r["confusion"], self._labels or [], f"{name} {cname}")
+            fig.savefig(out / f"confusion_{cname}.png")
+        self.results = {cname: summary_row(r) for cname, r in res.items()}
+        self.results["eval_per_episode_csv"] = str(out / "eval_per_episode.csv")
