@@ -191,3 +191,14 @@ def confusion_figure(conf: np.ndarray, labels: list[str], title: str):
 def summary_row(res: dict) -> dict:
     """The fields that results.json keeps per condition (per-episode rows go to the CSV)."""
     return {k: v for k, v in res.items() if k != "per_episode"}
+
+
+class PlayerAsImitator:
+    """Any Player seen as an imitator, for sanity checks (the player imitating itself scores 100%)."""
+
+    def __init__(self, player: Player) -> None:
+        self.player = player
+        self.n_actions = player.n_actions
+
+    def predict_actions(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.from_numpy(self.player.act(obs.numpy()))

@@ -1,0 +1,100 @@
+"""``python -m bc_lightning.evaluate game=Breakout checkpoints=[a.ckpt,b.ckpt]``.
+
+Evaluates saved imitators of any of the three models side by side by Algorithm 1, on the same
+episodes, and writes ``results.json``, ``eval_per_episode.csv`` and confusion PNGs.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+import hydra
+from omegaconf import DictConfig
+
+from bc_lightning import conf_dir
+
+log = logging.getLogger(__name__)
+
+
+def training_seeds(cfg: DictConfig, player) -> set[int]:
+    """Seeds of the configured training data: from its manifest when it exists, and the
+    protocol's derivation well beyond its count (datasets grow for Fig. 3)."""
+    from bc_lightning.data.generate import dataset_name
+    from bc_lightning.data.protocol import Protocol
+
+    protocol = Protocol.from_config(cfg.data.protocol)
+    seeds = {s.seed for s in protocol.specs(max(protocol.trajectories, 2000))}
+    manifest = Path(cfg.data.cache_root).expanduser() / dataset_name(cfg.game.name, player, protocol) / "manifest.json"
+    if manifest.is_file():
+        seeds |= {r["seed"] for r in json.loads(manifest.read_text())["trajectories"]}
+    return seeds
+
+
+def evaluate_checkpoints(cfg: DictConfig) -> dict:
+    from hydra.utils import instantiate
+
+    from bc_lightning.evaluation.algorithm1 import Condition, confusion_figure, evaluate, summary_row, write_per_episode_csv
+    from bc_lightning.evaluation.callback import action_labels
+    from bc_lightning.games import check_game, n_actions
+    from bc_lightning.models import load_imitator
+
+    game = check_game(cfg.game.name)
+    if not cfg.checkpoints:
+        raise ValueError("give the imitators to evaluate: checkpoints=[path/a.ckpt,path/b.ckpt]")
+    imitators, paths = {}, {}
+    for p in cfg.checkpoints:  # every checkpoint is checked before the first episode is played
+        m = load_imitator(p, game=game, n_actions=n_actions(game))
+        name = str(m.hparams.get("model_name"))
+        k = 2
+        base = name
+        while name in imitators:
+            name, k = f"{base}_{k}", k + 1
+        imitators[name], paths[name] = m, str(p)
+    player = instantiate(cfg.player)
+    seeds = training_seeds(cfg, player)
+    out_dir = Path(cfg.paths.output_dir)
+    labels = action_labels(game)
+    per: dict[str, dict] = {n: {} for n in imitators}
+    for cname in cfg.conditions:
+        cond = Condition.from_config(cfg.eval[cname])
+        res = evaluate(player, imitators, game, cond, n_envs=cfg.n_envs, training_seeds=seeds, force=cfg.force)
+        for n, r in res.items():
+            per[n][cname] = r
+            confusion_figure(r["confusion"], labels, f"{n} {cname}").savefig(out_dir / f"confusion_{n}_{cname}.png")
+    write_per_episode_csv(out_dir / "eval_per_episode.csv", per)
+    results = {
+        "game": game,
+        "player": {"name": player.name, "identity": player.identity},
+        "imitators": {
+            n: {"model": str(imitators[n].hparams.get("model_name")), "checkpoint": paths[n],
+                **{c: summary_row(r) for c, r in per[n].items()}}
+            for n in imitators
+        },
+    }
+    (out_dir / "results.json").write_text(json.dumps(results, indent=2))
+    return results
+
+
+def format_table(results: dict) -> str:
+    conds = [c for c in ("interpolatory", "extrapolatory") if any(c in v for v in results["imitators"].values())]
+    head = "| imitator | " + " | ".join(f"{c} (% ± 2SE)" for c in conds) + " | non-repeated | episodes | player score |"
+    lines = [head, "|" + "---|" * (len(conds) + 4)]
+    for n, v in results["imitators"].items():
+        cells = [f"{100 * v[c]['mean']:.1f} ± {100 * v[c]['se2']:.1f}" for c in conds]
+        nr = " / ".join(f"{100 * v[c]['nonrepeated_mean']:.1f}" for c in conds)
+        eps = " / ".join(str(v[c]["episodes"]) for c in conds)
+        score = " / ".join(f"{v[c]['player_score_mean']:.1f}" for c in conds)
+        lines.append(f"| {n} | " + " | ".join(cells) + f" | {nr} | {eps} | {score} |")
+    return "\n".join(lines)
+
+
+@hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="evaluate")
+def main(cfg: DictConfig) -> None:
+    results = evaluate_checkpoints(cfg)
+    print(format_table(results))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,97 @@
+"""``python -m bc_lightning.report <run or multirun folder>``: Table III from results.json files.
+
+Reads every ``results.json`` below the folder (training runs and evaluate runs), and writes
+``table3.md`` and ``table3.csv`` there: game x model, interpolatory and extrapolatory accuracy
+(mean ± 2SE), our stacked-frame counts, and the paper's numbers beside ours.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from pathlib import Path
+
+from bc_lightning.paper import TABLE1, TABLE3
+
+MODELS = ("combined", "cnn", "separate")
+
+
+def collect(root: Path) -> list[dict]:
+    """One row per (game, model) result found below ``root``; later files win on duplicates."""
+    rows: dict[tuple[str, str], dict] = {}
+    for p in sorted(root.rglob("results.json"), key=lambda q: q.stat().st_mtime):
+        try:
+            r = json.loads(p.read_text())
+        except json.JSONDecodeError:
+            continue
+        entries = []
+        if "imitators" in r:
+            entries = [(v.get("model", n), v, {}) for n, v in r["imitators"].items()]
+        elif "model" in r:
+            entries = [(r["model"], r, r.get("dataset", {}))]
+        for model, v, ds in entries:
+            row = {"game": r.get("game"), "model": model, "source": str(p.parent),
+                   "player": (r.get("player") or {}).get("name"), "label": r.get("label", "")}
+            for c in ("interpolatory", "extrapolatory"):
+                if isinstance(v.get(c), dict):
+                    row[f"{c}_mean"] = 100 * v[c]["mean"]
+                    row[f"{c}_se2"] = 100 * v[c]["se2"]
+                    row[f"{c}_episodes"] = v[c]["episodes"]
+            for k in ("train_samples", "val_samples", "train_trajectories"):
+                if k in ds:
+                    row[k] = ds[k]
+            if "val_acc_best" in v and v["val_acc_best"] is not None:
+                row["val_acc_best"] = 100 * v["val_acc_best"]
+            key = (row["game"], model)
+            rows[key] = {**rows.get(key, {}), **{k: x for k, x in row.items() if x is not None}}
+    return sorted(rows.values(), key=lambda r: (r["game"], MODELS.index(r["model"]) if r["model"] in MODELS else 9))
+
+
+def _cell(row: dict, c: str) -> str:
+    return f"{row[c + '_mean']:.1f} ± {row[c + '_se2']:.1f}" if c + "_mean" in row else "—"
+
+
+def markdown(rows: list[dict]) -> str:
+    out = ["| Game | Model | Interp. ours | Interp. paper | Extrap. ours | Extrap. paper | Train/val stacks (ours) | Train/val stacks (paper) | Player |",
+           "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        paper = TABLE3.get(r["game"], {}).get(r["model"])
+        t1 = TABLE1.get(r["game"])
+        ours_n = f"{r['train_samples']:,} / {r['val_samples']:,}" if "train_samples" in r else "—"
+        out.append(
+            f"| {r['game']} | {r['model']} | {_cell(r, 'interpolatory')} | {paper[0] if paper else '—'} | "
+            f"{_cell(r, 'extrapolatory')} | {paper[1] if paper else '—'} | {ours_n} | "
+            f"{f'{t1[0]:,} / {t1[1]:,}' if t1 else '—'} | {r.get('player', '')}{' ' + r['label'] if r.get('label') else ''} |"
+        )
+    return "\n".join(out) + "\n"
+
+
+def write_report(root: Path) -> tuple[Path, Path]:
+    rows = collect(root)
+    if not rows:
+        raise FileNotFoundError(f"no results.json below {root}")
+    md, cs = root / "table3.md", root / "table3.csv"
+    md.write_text(markdown(rows))
+    keys = sorted({k for r in rows for k in r})
+    with open(cs, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+    return md, cs
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("folder", type=Path, help="a run folder or a multirun folder")
+    args = ap.parse_args(argv)
+    try:
+        md, _ = write_report(args.folder)
+    except FileNotFoundError as e:
+        sys.exit(str(e))
+    print(md.read_text())
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,18 @@
+# python -m bc_lightning.evaluate game=Breakout checkpoints=[a.ckpt,b.ckpt]
+defaults:
+  - paths: default
+  - game: Breakout
+  - player: embedded
+  - data: paper
+  - eval@eval.interpolatory: interpolatory
+  - eval@eval.extrapolatory: extrapolatory
+  - _self_
+
+checkpoints: []                  # imitator checkpoints of any of the three models
+conditions: [interpolatory, extrapolatory]
+n_envs: 16
+force: false                     # evaluate even when episode seeds overlap the training data's
+
+hydra:
+  run:
+    dir: outputs/evaluate/${game.name}/${now:%Y-%m-%d_%H-%M-%S}

@@ -1,0 +1,153 @@
+"""The training app: quick preset end to end, TensorBoard tags, results.json, resume, DDP."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+
+from bc_lightning import conf_dir
+
+from .conftest import TINY_TRAJ
+
+# The data tests' tiny protocol, so every test here reuses the session's dataset.
+DATA = [f"data.protocol.trajectories={TINY_TRAJ}", "data.protocol.conditions=[[0,4],[30,1],[45,1]]",
+        "data.protocol.max_steps=400", "data.n_envs=6"]
+
+
+def _cfg(tmp: Path, cache: Path, *overrides: str):
+    with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+        return compose("train", overrides=[
+            "experiment=quick", f"paths.output_dir={tmp}", f"paths.cache_dir={cache.parent}", *DATA,
+            "callbacks.progress_bar=null", *overrides])
+
+
+@pytest.fixture(scope="module")
+def cache(tiny_dataset):
+    _, _, root = tiny_dataset
+    # tiny_dataset lives in <root>; the configs read datasets from <cache_dir>/datasets.
+    link = Path(root).parent / "cache_for_train" / "datasets"
+    link.parent.mkdir(exist_ok=True)
+    if not link.exists():
+        link.symlink_to(root)
+    return link
+
+
+def test_quick_combined_end_to_end_with_tensorboard(tmp_path, cache):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    from bc_lightning.train import train
+
+    cfg = _cfg(tmp_path, cache, "model=combined")
+    res = train(cfg)
+    saved = json.loads((tmp_path / "results.json").read_text())
+    for key in ("game", "model", "player", "dataset", "val_acc_final", "val_acc_best", "epochs_trained",
+                "wall_time_s", "checkpoints", "interpolatory", "extrapolatory"):
+        assert key in saved, key
+    assert saved["model"] == "combined" and saved["epochs_trained"] == 1
+    assert saved["dataset"]["train_trajectories"] == 14 and saved["dataset"]["val_trajectories"] == 4
+    for c in ("interpolatory", "extrapolatory"):
+        for k in ("mean", "se2", "episodes", "steps", "nonrepeated_mean"):
+            assert k in saved[c]
+    assert saved["interpolatory"]["episodes"] == 6 and saved["extrapolatory"]["episodes"] == 3
+    assert Path(saved["checkpoints"]["last"]).is_file() and Path(saved["checkpoints"]["best"]).is_file()
+    assert (tmp_path / "eval_per_episode.csv").read_text().count("\n") == 1 + 6 + 3
+    assert res["val_acc_final"] == saved["val_acc_final"]
+
+    ea = EventAccumulator(str(tmp_path / "tensorboard"), size_guidance={"images": 0, "tensors": 0})
+    ea.Reload()
+    tags = ea.Tags()
+    for t in ("train/loss", "train/loss_recon", "train/loss_kl", "train/loss_pred", "train/loss_l2", "train/acc",
+              "val/loss_recon", "val/acc", "lr-Adam", "eval/interpolatory/acc", "eval/extrapolatory/acc"):
+        assert t in tags["scalars"], (t, tags["scalars"])
+    assert "val/reconstructions" in tags["images"]
+    assert "eval/interpolatory/confusion" in tags["images"]
+    hp = ea.PluginTagToContent("hparams")
+    assert "_hparams_/experiment" in hp and "_hparams_/session_start_info" in hp
+    assert "hp/val_acc_best" in tags["scalars"], "the HParams tab shows the final metrics"
+
+
+@pytest.mark.parametrize("model", ["cnn", "separate"])
+def test_quick_other_models(tmp_path, cache, model):
+    from bc_lightning.train import train
+
+    res = train(_cfg(tmp_path, cache, f"model={model}", "eval.extrapolatory.episodes=2",
+                     "eval.interpolatory.episodes=2"))
+    assert res["model"] == model
+    assert res["epochs_trained"] == (2 if model == "separate" else 1)
+    if model == "separate":
+        assert (tmp_path / "checkpoints" / "stage1_vae.ckpt").is_file()
+
+
+def test_pong_cnn_gets_its_own_hyperparameters():
+    with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+        pong = compose("train", overrides=["game=Pong", "model=cnn"])
+        brk = compose("train", overrides=["game=Breakout", "model=cnn"])
+        pong_comb = compose("train", overrides=["game=Pong", "model=combined"])
+    assert (pong.model.lr, pong.model.l2) == (1e-4, 1e-8)
+    assert (brk.model.lr, brk.model.l2) == (1e-3, 1e-4)
+    assert (pong_comb.model.lr, pong_comb.model.l2) == (1e-3, 1e-2)
+
+
+def test_unknown_model_lists_the_three():
+    with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+        with pytest.raises(Exception) as e:
+            compose("train", overrides=["model=transformer"])
+    for m in ("cnn", "combined", "separate"):
+        assert m in str(e.value)
+
+
+def _cmd(tmp: Path, cache: Path, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "bc_lightning.train", "experiment=quick", f"hydra.run.dir={tmp}",
+            f"paths.cache_dir={cache.parent}", *DATA, "callbacks.progress_bar=null",
+            "eval.interpolatory.episodes=2", "eval.extrapolatory.episodes=2", *extra]
+
+
+def test_killed_run_resumes_with_ckpt_path_last(tmp_path, cache):
+    cmd = _cmd(tmp_path, cache, "model=cnn", "epochs=3", "trainer.limit_train_batches=8")
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    last = tmp_path / "checkpoints" / "last.ckpt"
+    deadline = time.time() + 240
+    while time.time() < deadline and not last.exists():
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert last.exists(), "the run wrote a checkpoint before it was killed"
+    assert not (tmp_path / "results.json").exists()
+    subprocess.run(cmd + ["ckpt_path=last"], check=True, capture_output=True)
+    res = json.loads((tmp_path / "results.json").read_text())
+    assert res["epochs_trained"] == 3 and res["global_steps"] == 3 * 8
+
+
+def test_ddp_two_cpu_ranks_train_disjoint_shards(tmp_path, cache):
+    from types import SimpleNamespace
+
+    from bc_lightning.data.datamodule import AtariDataModule
+    from bc_lightning.data.store import DatasetReader
+    from bc_lightning.models import load_imitator
+
+    rec = tmp_path / "batches"
+    cmd = _cmd(tmp_path, cache, "model=cnn", "trainer=ddp", "trainer.accelerator=cpu", "trainer.devices=2",
+               "trainer.limit_train_batches=4", "trainer.limit_val_batches=2",
+               f"+callbacks.record={{_target_:tests.helpers.RecordBatches,dirpath:{rec}}}")
+    subprocess.run(cmd, check=True, capture_output=True, cwd=Path(__file__).resolve().parents[1], timeout=400)
+    got = [json.loads((rec / f"rank{r}.json").read_text()) for r in (0, 1)]
+    assert got[0]["pid"] != got[1]["pid"], "two processes"
+    reader = DatasetReader(next(Path(cache).iterdir()), verify="none")
+    dm = AtariDataModule(reader, base_trajectories=TINY_TRAJ)
+    for r in (0, 1):
+        dm.trainer = SimpleNamespace(world_size=2, global_rank=r)
+        loader = dm.train_dataloader()
+        loader.sampler.set_epoch(0)
+        want = [hashlib.sha1(obs.numpy().tobytes()).hexdigest() for obs, _ in list(loader)[:4]]
+        assert got[r]["hashes"] == want, f"rank {r} trained on its own DistributedSampler shard"
+    assert not set(got[0]["hashes"]) & set(got[1]["hashes"])
+    model = load_imitator(tmp_path / "checkpoints" / "last.ckpt", game="Breakout", n_actions=4)
+    assert model.hparams.model_name == "cnn"
