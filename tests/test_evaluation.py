@@ -1,0 +1,120 @@
+"""Algorithm 1 sanity checks on real Breakout episodes, the evaluate command and the report."""
+
+from __future__ import annotations
+
+import json
+import warnings
+
+import numpy as np
+import pytest
+import torch
+
+from bc_lightning.data.protocol import Protocol
+from bc_lightning.evaluation.algorithm1 import Condition, PlayerAsImitator, SeedOverlapError, check_seeds, evaluate
+
+COND = Condition(name="interpolatory", episodes=8, conditions=((0, 2), (20, 1)), seed=777, max_steps=300)
+
+
+class UniformImitator:
+    n_actions = 4
+
+    def __init__(self, seed: int) -> None:
+        self.g = torch.Generator().manual_seed(seed)
+
+    def predict_actions(self, obs):
+        return torch.randint(0, 4, (len(obs),), generator=self.g)
+
+
+def test_player_imitating_itself_scores_exactly_100(breakout_player):
+    res = evaluate(breakout_player, {"self": PlayerAsImitator(breakout_player), "rand": UniformImitator(0)},
+                   "Breakout", COND, n_envs=4)
+    assert res["self"]["mean"] == 1.0 and res["self"]["se2"] == 0.0 and res["self"]["nonrepeated_mean"] == 1.0
+    # Both imitators saw the very same episodes.
+    assert res["self"]["steps"] == res["rand"]["steps"]
+    assert [r["steps"] for r in res["self"]["per_episode"]] == [r["steps"] for r in res["rand"]["per_episode"]]
+    conf = np.array(res["self"]["confusion"])
+    assert conf.sum() == res["self"]["steps"] and conf.trace() == conf.sum()
+
+
+def test_random_imitator_scores_near_chance(breakout_player):
+    """A uniform imitator matches the player 1/n of the time whatever the player's action frequencies."""
+    cond = Condition(name="extrapolatory", episodes=12, conditions=((0, 1),), seed=99, max_steps=300)
+    r = evaluate(breakout_player, {"rand": UniformImitator(1)}, "Breakout", cond, n_envs=6)["rand"]
+    conf = np.array(r["confusion"])
+    freq = conf.sum(1) / conf.sum()
+    # Expected accuracy of a uniform guess against the player's action frequencies: sum_a p_a / n = 1/n.
+    baseline = float((freq * 0.25).sum())
+    pooled = conf.trace() / conf.sum()
+    se = np.sqrt(baseline * (1 - baseline) / conf.sum())
+    assert abs(pooled - baseline) < 4 * se + 1e-9, (pooled, baseline)
+    assert abs(r["mean"] - 0.25) < r["se2"] * 2 + 0.05
+
+
+def test_same_seeds_same_per_episode_accuracies(breakout_player):
+    from bc_lightning.models import CombinedVAE
+
+    torch.manual_seed(0)
+    model = CombinedVAE(n_actions=4, game="Breakout")  # predicts from a sampled z: noise must be seeded
+    a = evaluate(breakout_player, {"m": model}, "Breakout", COND, n_envs=4)["m"]["per_episode"]
+    b = evaluate(breakout_player, {"m": model}, "Breakout", COND, n_envs=4)["m"]["per_episode"]
+    assert [r["accuracy"] for r in a] == [r["accuracy"] for r in b]
+
+
+def test_seed_overlap_refused_or_forced():
+    data_seeds = {s.seed for s in Protocol().specs()}
+    clash = Condition(name="interpolatory", episodes=5, conditions=((0, 1),), seed=0)  # the data's own seed
+    with pytest.raises(SeedOverlapError, match="would replay training data"):
+        check_seeds(clash, data_seeds)
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        check_seeds(clash, data_seeds, force=True)
+    assert w
+    from hydra import compose, initialize_config_dir
+
+    from bc_lightning import conf_dir
+
+    with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+        cfg = compose("train")
+    for name in ("interpolatory", "extrapolatory"):
+        check_seeds(Condition.from_config(cfg.eval[name]), {s.seed for s in Protocol().specs(5000)})
+
+
+def test_evaluate_command_refuses_wrong_checkpoint_then_runs(tmp_path, breakout_player):
+    import lightning as L
+    from hydra import compose, initialize_config_dir
+
+    from bc_lightning import conf_dir
+    from bc_lightning.evaluate import evaluate_checkpoints, format_table
+    from bc_lightning.models import CNNImitator, CombinedVAE
+
+    paths = {}
+    for name, model in {"pong": CNNImitator(n_actions=6, game="Pong"), "cnn": CNNImitator(n_actions=4, game="Breakout"),
+                        "combined": CombinedVAE(n_actions=4, game="Breakout")}.items():
+        trainer = L.Trainer(max_steps=0, logger=False, enable_checkpointing=False, enable_progress_bar=False)
+        trainer.strategy.connect(model)
+        paths[name] = tmp_path / f"{name}.ckpt"
+        trainer.save_checkpoint(paths[name])
+
+    def cfg(ckpts):
+        with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+            return compose("evaluate", overrides=[
+                f"checkpoints=[{','.join(str(p) for p in ckpts)}]", f"paths.output_dir={tmp_path}",
+                f"paths.cache_dir={tmp_path / 'cache'}", "eval.interpolatory.episodes=3",
+                "eval.extrapolatory.episodes=2", "eval.extrapolatory.max_steps=200", "n_envs=3"])
+
+    with pytest.raises(ValueError, match=r"Pong with 6 actions, but game Breakout and 4 actions was asked"):
+        evaluate_checkpoints(cfg([paths["cnn"], paths["pong"]]))
+    assert not (tmp_path / "results.json").exists(), "refused before the first episode"
+    res = evaluate_checkpoints(cfg([paths["cnn"], paths["combined"]]))
+    assert set(res["imitators"]) == {"cnn", "combined"}
+    for v in res["imitators"].values():
+        assert v["interpolatory"]["episodes"] == 3 and v["extrapolatory"]["episodes"] == 2
+    assert (tmp_path / "confusion_cnn_interpolatory.png").is_file()
+    assert "| cnn |" in format_table(res)
+
+    from bc_lightning.report import write_report
+
+    md, cs = write_report(tmp_path)
+    text = md.read_text()
+    assert "| Breakout | combined |" in text and "85.8" in text and "| Breakout | cnn |" in text
+    assert json.loads((tmp_path / "results.json").read_text())["game"] == "Breakout"
