@@ -36,6 +36,13 @@ gym.register_envs(ale_py)
 FRAME_SHAPE = (84, 84)
 STACK = 4
 
+#: Games whose emulation does not depend on the ALE's own RNG seed (with sticky actions off in
+#: ALE, as here). For them a new trajectory re-seeds only the env's numpy RNG (the no-op count)
+#: instead of reloading the ROM, which costs about a quarter second. The result is bit-identical
+#: to a full seeded reset; tests/test_envs.py proves it for every game listed. BeamRider is not
+#: listed: its frames depend on the ALE seed, so it always gets the full reset.
+FAST_RESEED_GAMES = frozenset({"Breakout", "Enduro", "MsPacman", "Pong", "Qbert", "Seaquest", "SpaceInvaders"})
+
 
 def make_env(game: str, *, terminal_on_life_loss: bool = True, clip_reward: bool = False) -> gym.Env:
     """One preprocessed game, the same wrapper stack as SB3's ``make_atari_env``.
@@ -138,6 +145,8 @@ class AtariVecEnv:
         self.terminal_on_life_loss = terminal_on_life_loss
         self.max_steps = max_steps
         self.envs = [make_env(game, terminal_on_life_loss=terminal_on_life_loss) for _ in range(n_envs)]
+        self.fast_reseed = game in FAST_RESEED_GAMES
+        self._loaded = [False] * n_envs
         self._life_wrappers = [_find_wrapper(e, EpisodicLifeEnv) for e in self.envs]
         #: (n_envs, 4, 84, 84) uint8: the observation each slot's player acts on next.
         self.obs = np.zeros((n_envs, STACK, *FRAME_SHAPE), dtype=np.uint8)
@@ -158,7 +167,13 @@ class AtariVecEnv:
             # EpisodicLifeEnv turns a reset after a life loss into a no-op step; a new trajectory
             # must start a new game so that it depends on its own seed only.
             life.was_real_done = True
-        frame, _ = self.envs[i].reset(seed=seed)
+        if seed is not None and self.fast_reseed and self._loaded[i]:
+            # Same numpy RNG state as reset(seed=seed) would give, without reloading the ROM.
+            self.envs[i].unwrapped.seed_game(seed)
+            frame, _ = self.envs[i].reset()
+        else:
+            frame, _ = self.envs[i].reset(seed=seed)
+            self._loaded[i] = True
         self.obs[i] = 0
         self._push(i, frame)
 

@@ -106,3 +106,24 @@ def test_out_of_range_action_refused():
     env.begin(0, 0)
     with pytest.raises(ValueError, match="outside Breakout's 4 actions"):
         env.step(np.array([4]))
+
+
+@pytest.mark.parametrize("game", sorted(__import__("bc_lightning.envs", fromlist=["x"]).FAST_RESEED_GAMES))
+def test_fast_reseed_is_bit_identical_to_a_full_seeded_reset(game):
+    """The fast path of AtariVecEnv.begin must equal reset(seed=...) exactly, for every game it serves."""
+    full = make_env(game, terminal_on_life_loss=False)
+    fast = AtariVecEnv(game, 1, sticky_p=0.0, terminal_on_life_loss=False, max_steps=250)
+    fast.begin(0, 12345)  # the ROM is loaded once, with another seed
+    for seed in (7, 99):
+        fast.begin(0, seed)
+        frame, _ = full.reset(seed=seed)
+        assert np.array_equal(fast.obs[0, -1], frame[..., 0])
+        rng = np.random.default_rng(seed)
+        while fast.active[0]:
+            a = int(rng.integers(fast.n_actions))
+            res = fast.step(np.array([a]))
+            frame, reward, terminated, truncated, _ = full.step(a)
+            assert res.reward[0] == reward
+            if res.done[0]:
+                break
+            assert np.array_equal(fast.obs[0, -1], frame[..., 0])
