@@ -27,7 +27,9 @@ def collect(root: Path) -> list[dict]:
         except json.JSONDecodeError:
             continue
         entries = []
-        if "imitators" in r:
+        if str(r.get("status", "")).startswith("skipped"):
+            entries = [(r.get("model"), {"skipped": r.get("reason", r["status"])}, {})]
+        elif "imitators" in r:
             entries = [(v.get("model", n), v, {}) for n, v in r["imitators"].items()]
         elif "model" in r:
             entries = [(r["model"], r, r.get("dataset", {}))]
@@ -42,6 +44,8 @@ def collect(root: Path) -> list[dict]:
             for k in ("train_samples", "val_samples", "train_trajectories"):
                 if k in ds:
                     row[k] = ds[k]
+            if "skipped" in v:
+                row["skipped"] = v["skipped"]
             if "val_acc_best" in v and v["val_acc_best"] is not None:
                 row["val_acc_best"] = 100 * v["val_acc_best"]
             key = (row["game"], model)
@@ -56,7 +60,10 @@ def _cell(row: dict, c: str) -> str:
 def markdown(rows: list[dict]) -> str:
     out = ["| Game | Model | Interp. ours | Interp. paper | Extrap. ours | Extrap. paper | Train/val stacks (ours) | Train/val stacks (paper) | Player |",
            "|---|---|---|---|---|---|---|---|---|"]
+    skipped = sorted({r["game"] for r in rows if "skipped" in r and "interpolatory_mean" not in r})
     for r in rows:
+        if r["game"] in skipped:
+            continue
         paper = TABLE3.get(r["game"], {}).get(r["model"])
         t1 = TABLE1.get(r["game"])
         ours_n = f"{r['train_samples']:,} / {r['val_samples']:,}" if "train_samples" in r else "—"
@@ -65,7 +72,48 @@ def markdown(rows: list[dict]) -> str:
             f"{_cell(r, 'extrapolatory')} | {paper[1] if paper else '—'} | {ours_n} | "
             f"{f'{t1[0]:,} / {t1[1]:,}' if t1 else '—'} | {r.get('player', '')}{' ' + r['label'] if r.get('label') else ''} |"
         )
+    if skipped:
+        out += ["", f"Not run, no player available (nothing was substituted): {', '.join(skipped)}."]
     return "\n".join(out) + "\n"
+
+
+def fig3(root: Path) -> tuple[Path, Path]:
+    """Ending validation accuracy against training trajectories, from a Fig. 3 multirun."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pts = []
+    for p in sorted(root.rglob("results.json")):
+        r = json.loads(p.read_text())
+        ds = r.get("dataset") or {}
+        if r.get("val_acc_final") is not None and "train_trajectories" in ds:
+            pts.append((ds["train_trajectories"], ds.get("train_samples"), 100 * r["val_acc_final"],
+                        100 * (r.get("val_acc_best") or r["val_acc_final"])))
+    if not pts:
+        raise FileNotFoundError(f"no training results.json with dataset counts below {root}")
+    pts.sort()
+    cs = root / "fig3.csv"
+    with open(cs, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["train_trajectories", "train_samples", "val_acc_final", "val_acc_best"])
+        w.writerows(pts)
+    x = [p[0] for p in pts]
+    y = [p[2] for p in pts]
+    fig, ax = plt.subplots(figsize=(5, 3.5), dpi=120)
+    ax.plot(x, y, "o-", label="ours: ending validation accuracy")
+    if 240 in x:
+        ax.plot([240], [y[x.index(240)]], "r*", ms=14, label="240 trajectories (the paper's split)")
+    ax.set_xlabel("training trajectories")
+    ax.set_ylabel("validation accuracy (%)")
+    ax.set_title("Fig. 3: Breakout, Combined VAE")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    png = root / "fig3.png"
+    fig.savefig(png)
+    return png, cs
 
 
 def write_report(root: Path) -> tuple[Path, Path]:
@@ -85,8 +133,14 @@ def write_report(root: Path) -> tuple[Path, Path]:
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("folder", type=Path, help="a run folder or a multirun folder")
+    ap.add_argument("--fig3", action="store_true", help="plot Fig. 3 (accuracy vs training trajectories) instead")
     args = ap.parse_args(argv)
     try:
+        if args.fig3:
+            png, cs = fig3(args.folder)
+            print(f"wrote {png} and {cs}")
+            print(cs.read_text())
+            return
         md, _ = write_report(args.folder)
     except FileNotFoundError as e:
         sys.exit(str(e))

@@ -81,7 +81,24 @@ def train(cfg: DictConfig) -> dict:
     out_dir = Path(cfg.paths.output_dir)
     L.seed_everything(cfg.seed, workers=True)
 
-    player = instantiate(cfg.player)
+    from bc_lightning.players import PlayerLoadError
+
+    try:
+        player = instantiate(cfg.player)
+    except Exception as e:  # Hydra wraps the loader's error
+        cause = e if isinstance(e, PlayerLoadError) else e.__cause__
+        if not (cfg.get("skip_missing_player") and isinstance(cause, PlayerLoadError)):
+            raise
+        # Table III over all games: a game without a player is listed, never silently substituted.
+        log.warning("skipping %s: %s", game, cause)
+        from bc_lightning.models import MODELS
+
+        model_name = next((k for k, v in MODELS.items() if cfg.model._target_.endswith("." + v.__name__)), "?")
+        results = {"game": game, "model": model_name, "status": "skipped: no player",
+                   "reason": str(cause)}
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / "results.json").write_text(json.dumps(results, indent=2))
+        return results
     dm, data_info = build_datamodule(cfg, player)
     model = instantiate(cfg.model)
     callbacks = [instantiate(c) for c in (cfg.get("callbacks") or {}).values() if c is not None and "_target_" in c]
@@ -141,8 +158,8 @@ def _flat(d: dict, prefix: str = "") -> dict:
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="train")
 def main(cfg: DictConfig) -> float | None:
     results = train(cfg)
-    print(json.dumps({k: results[k] for k in ("game", "model", "val_acc_final", "val_acc_best", "epochs_trained",
-                                              "wall_time_s")}, indent=2))
+    print(json.dumps({k: results.get(k) for k in ("game", "model", "status", "val_acc_final", "val_acc_best",
+                                                  "epochs_trained", "wall_time_s")}, indent=2))
     value = results.get("metrics", {}).get(cfg.get("optimized_metric") or "", None)
     return value
 

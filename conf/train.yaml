@@ -14,13 +14,16 @@ defaults:
   - optional game_model: ${game}_${model}   # per-game model overrides (e.g. Pong's CNN)
   - experiment: null
   - hparams_search: null
+  - launcher: null
   - debug: null
 
 seed: 0
 epochs: 20             # the paper's 20 (each stage of the Separate VAE gets this many)
 ckpt_path: null        # "last" resumes the run in hydra.run.dir from checkpoints/last.ckpt
 tags: []
-optimized_metric: val/acc
+optimized_metric: val/acc    # what a sweep optimizes (the run's return value)
+optimized_mode: max
+skip_missing_player: false   # true: a game without a player is skipped and listed, not substituted
 
 hydra:
   run:
@@ -30,3 +33,6 @@ hydra:
     subdir: ${hydra:job.num}_${game.name}_${hydra:runtime.choices.model}
   job:
     chdir: false
+  callbacks:
+    sweep_summary:
+      _target_: bc_lightning.sweep.SweepSummary

@@ -1,0 +1,57 @@
+"""Trajectory generation against the raw emulator and a plain single-env SB3 loop, in one run.
+
+    python benchmarks/bench_generation.py [--game Breakout] [--trajectories 24] [--envs 16]
+
+Ours: lockstep AtariVecEnv slots, one batched player call per step, frames written to disk.
+SB3 loop: make_atari_env(n_envs=1) + VecFrameStack, the same player called on each single
+observation, nothing stored. Raw: the bare emulator at frame skip 4 with no player.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+
+import numpy as np
+import torch
+from common import Timer, raw_emulator_steps_per_s
+from stable_baselines3.common.env_util import make_atari_env
+from stable_baselines3.common.vec_env import VecFrameStack
+
+from bc_lightning.data.generate import ensure_dataset
+from bc_lightning.data.protocol import Protocol
+from bc_lightning.players import load_embedded
+
+
+def sb3_loop(game: str, player, steps: int) -> float:
+    venv = VecFrameStack(make_atari_env(f"{game}NoFrameskip-v4", n_envs=1, seed=0), 4)
+    obs = venv.reset()
+    with Timer() as t:
+        for _ in range(steps):
+            a = player.act(obs.transpose(0, 3, 1, 2))
+            obs, _, _, _ = venv.step(a)
+    return steps / t.s
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--game", default="Breakout")
+    ap.add_argument("--trajectories", type=int, default=24)
+    ap.add_argument("--envs", type=int, default=16)
+    a = ap.parse_args()
+    torch.set_num_threads(2)
+    player = load_embedded(a.game)
+    raw = raw_emulator_steps_per_s(a.game)
+    with tempfile.TemporaryDirectory() as tmp:
+        _, info = ensure_dataset(a.game, player, Protocol(trajectories=a.trajectories), tmp, n_envs=a.envs)
+    ours = info["generated_steps"] / info["wall_time_s"]
+    sb3 = sb3_loop(a.game, player, min(info["generated_steps"], 3000))
+    print(f"{a.game} generation with {player.name}, agent steps/s (recorded steps; random phases not counted):")
+    print(f"  raw emulator, no player              {raw:8.0f}")
+    print(f"  bc_lightning generate ({a.envs} envs)      {ours:8.0f}   = {ours / sb3:.2f}x the SB3 loop, {ours / raw:.2f}x raw")
+    print(f"  plain single-env SB3 loop + player   {sb3:8.0f}   = {sb3 / raw:.2f}x raw")
+    print(f"  ({info['generated_steps']} steps in {info['summary']['trajectories']} trajectories, {info['wall_time_s']:.1f} s)")
+
+
+if __name__ == "__main__":
+    main()

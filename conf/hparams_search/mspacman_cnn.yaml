@@ -1,0 +1,15 @@
+# @package _global_
+# python -m bc_lightning.train hparams_search=mspacman_cnn player=file player.path=<MsPacman zip>
+defaults:
+  - override /game: MsPacman
+  - override /model: cnn
+
+optimized_metric: val/acc
+optimized_mode: max
+
+hydra:
+  mode: MULTIRUN
+  sweeper:
+    params:
+      model.lr: 1e-4,1e-3,1e-2
+      model.l2: 1e-6,1e-5,1e-4,1e-3

@@ -1,0 +1,20 @@
+# @package _global_
+# Separate VAE, step 1 of 2: tune the VAE by validation reconstruction loss.
+#   python -m bc_lightning.train hparams_search=mspacman_separate player=file player.path=<MsPacman zip>
+# Step 2 (hparams_search=mspacman_separate_predictor) tunes the predictor on the chosen VAE.
+# The predictor stage is cut to one epoch here: it does not change the VAE's reconstruction.
+defaults:
+  - override /game: MsPacman
+  - override /model: separate
+
+optimized_metric: val/loss_recon
+optimized_mode: min
+model:
+  predictor_epochs: 1
+
+hydra:
+  mode: MULTIRUN
+  sweeper:
+    params:
+      model.vae_lr: 1e-5,1e-4,1e-3
+      model.vae_l2: 1e-7,1e-6,1e-5,1e-4
