@@ -1,0 +1,139 @@
+"""Writes the three notebooks (without outputs) from the cell sources below.
+
+    python notebooks/make_notebooks.py
+
+Each notebook reads its inputs from environment variables, with defaults that point at a user's
+cache and at the committed results/ folder, so the tests can run them on the quick preset.
+"""
+
+from pathlib import Path
+
+import nbformat as nbf
+
+HERE = Path(__file__).resolve().parent
+
+SETUP = '''import json, os, glob
+from pathlib import Path
+import numpy as np
+import matplotlib.pyplot as plt
+REPO = Path.cwd() if (Path.cwd() / "conf").is_dir() else Path.cwd().parent
+CACHE = Path(os.environ.get("BC_CACHE", "~/.cache/bc_lightning")).expanduser()'''
+
+NB = {
+    "01_dataset.ipynb": [
+        ("md", "# 01 · A tour of a generated dataset\n\nFrames, stacks, actions, start conditions and trajectory "
+               "lengths of one dataset folder (set `BC_DATASET`, or the newest under the cache is used). "
+               "Generate one with `python -m bc_lightning.generate game=Breakout`."),
+        ("code", SETUP),
+        ("code", '''from bc_lightning.data.store import DatasetReader
+ds_dir = os.environ.get("BC_DATASET") or max(glob.glob(str(CACHE / "datasets" / "*" / "manifest.json")), key=os.path.getmtime).rsplit("/", 1)[0]
+reader = DatasetReader(ds_dir)
+m = reader.manifest
+print(m["game"], "| player", m["player"]["name"], "|", m["trajectories_count"], "trajectories,", m["steps_count"], "steps")
+print("protocol:", m["protocol"])'''),
+        ("code", '''rec = reader.records[0]
+frames = np.asarray(reader.frames(0))
+fig, axes = plt.subplots(1, 8, figsize=(16, 2.4))
+for k, ax in enumerate(axes):
+    t = min(k * max(rec["length"] // 8, 1), rec["length"] - 1)
+    ax.imshow(frames[t + 3], cmap="gray"); ax.set_title(f"step {t}"); ax.axis("off")
+plt.suptitle("newest frame of trajectory 0 at several steps"); plt.show()'''),
+        ("code", '''fig, axes = plt.subplots(1, 4, figsize=(9, 2.6))
+stack = reader.stack(0, min(10, rec["length"] - 1))
+for c, ax in enumerate(axes):
+    ax.imshow(stack[c], cmap="gray"); ax.set_title(f"t-{3 - c}" if c < 3 else "t"); ax.axis("off")
+plt.suptitle("one training sample: the 4-frame stack, newest last"); plt.show()'''),
+        ("code", '''from bc_lightning.evaluation.callback import action_labels
+labels = action_labels(reader.game)
+sel = np.concatenate([reader.trajectory(i).labels["selected"] for i in range(len(reader))])
+rep = np.concatenate([reader.trajectory(i).labels["repeated"] for i in range(len(reader))])
+fig, ax = plt.subplots(1, 3, figsize=(15, 3.2))
+ax[0].bar(labels, np.bincount(sel, minlength=len(labels)) / len(sel)); ax[0].set_title("selected action frequency"); ax[0].tick_params(axis="x", rotation=45)
+conds = sorted({r["random_actions"] for r in reader.records})
+ax[1].bar([str(c) for c in conds], [sum(r["random_actions"] == c for r in reader.records) for c in conds]); ax[1].set_title("trajectories per start (random actions)")
+for c in conds:
+    ax[2].hist([r["length"] for r in reader.records if r["random_actions"] == c], bins=20, alpha=0.6, label=f"{c} random")
+ax[2].set_title("trajectory lengths"); ax[2].legend(); plt.tight_layout(); plt.show()
+print(f"repeated (sticky) steps: {rep.mean():.1%}; mean raw return {np.mean([r['return_raw'] for r in reader.records]):.2f}")'''),
+    ],
+    "02_latent_space.ipynb": [
+        ("md", "# 02 · The latent space of a Combined VAE\n\nSynthetic stacks sampled from N(μ, Σ) of the training "
+               "set's latent means, a traversal, and the predicted action over the first two principal components. "
+               "Set `BC_CKPT` to a combined checkpoint and `BC_DATASET` to its dataset."),
+        ("code", SETUP),
+        ("code", '''import torch
+from bc_lightning.data.store import DatasetReader
+from bc_lightning.data.datamodule import StackDataset
+from bc_lightning.models import load_imitator
+from bc_lightning.synthesize import decode, action_groups
+from bc_lightning.evaluation.callback import action_labels
+model = load_imitator(os.environ["BC_CKPT"])
+reader = DatasetReader(os.environ["BC_DATASET"], verify="none")
+ds = StackDataset(reader, list(range(len(reader))))
+idx = np.random.default_rng(0).permutation(len(ds))[:2000]
+with torch.no_grad():
+    zm = model.encoder(model.scale(ds[idx][0]))[0].double().numpy()
+mu, sigma = zm.mean(0), np.cov(zm, rowvar=False)
+labels = action_labels(reader.game)
+print(len(zm), "latent means;", "groups:", action_groups(labels))'''),
+        ("code", '''z = np.random.default_rng(1).multivariate_normal(mu, sigma, size=500, method="eigh")
+frames, probs = decode(model, z)
+fig, axes = plt.subplots(2, 6, figsize=(14, 5))
+for k, ax in enumerate(axes.flat):
+    ax.imshow(frames[k, -1], cmap="gray", vmin=0, vmax=1); ax.set_title(labels[probs[k].argmax()], fontsize=8); ax.axis("off")
+plt.suptitle("synthetic frames (newest of each stack) and the predicted action"); plt.show()'''),
+        ("code", '''std = np.sqrt(np.diag(sigma)); k = int(np.argmax(std)); vals = np.linspace(-3, 3, 7)
+zt = np.repeat(mu[None], 7, 0); zt[:, k] += vals * std[k]
+f, p = decode(model, zt)
+fig, axes = plt.subplots(1, 7, figsize=(14, 2.6))
+for j, ax in enumerate(axes):
+    ax.imshow(f[j, -1], cmap="gray", vmin=0, vmax=1); ax.set_title(f"{vals[j]:+.0f}σ {labels[p[j].argmax()]}", fontsize=8); ax.axis("off")
+plt.suptitle(f"traversal of latent {k}, the widest"); plt.show()'''),
+        ("code", '''w, v = np.linalg.eigh(sigma); pcs = v[:, ::-1][:, :2]; s = np.sqrt(w[::-1][:2])
+g = np.linspace(-3, 3, 25); A, B = np.meshgrid(g, g)
+zg = mu + (A.ravel()[:, None] * s[0]) * pcs[:, 0] + (B.ravel()[:, None] * s[1]) * pcs[:, 1]
+_, pg = decode(model, zg)
+plt.figure(figsize=(6, 5)); plt.imshow(pg.argmax(1).reshape(A.shape), origin="lower", extent=[-3, 3, -3, 3], cmap="tab10", vmin=0, vmax=9)
+cb = plt.colorbar(ticks=range(len(labels))); cb.ax.set_yticklabels(labels)
+proj = (zm - mu) @ pcs / s; plt.scatter(proj[:, 0], proj[:, 1], s=2, c="k", alpha=0.3)
+plt.xlabel("PC 1 (σ)"); plt.ylabel("PC 2 (σ)"); plt.title("predicted action over two principal components"); plt.show()'''),
+    ],
+    "03_results.ipynb": [
+        ("md", "# 03 · Results beside the paper\n\nTable III and Fig. 3 from the results files (`BC_RESULTS`, "
+               "default `results/`), with the paper's numbers."),
+        ("code", SETUP),
+        ("code", '''from bc_lightning.report import collect, markdown
+from bc_lightning.paper import TABLE3
+from IPython.display import Markdown, display
+res_dir = Path(os.environ.get("BC_RESULTS", REPO / "results"))
+rows = collect(res_dir)
+display(Markdown(markdown(rows)))'''),
+        ("code", '''ours = [r for r in rows if "interpolatory_mean" in r]
+if ours:
+    x = np.arange(len(ours)); fig, ax = plt.subplots(figsize=(max(6, len(ours)), 3.5))
+    ax.bar(x - 0.2, [r["interpolatory_mean"] for r in ours], 0.4, yerr=[r["interpolatory_se2"] for r in ours], label="ours")
+    ax.bar(x + 0.2, [TABLE3.get(r["game"], {}).get(r["model"], (np.nan,))[0] for r in ours], 0.4, label="paper")
+    ax.set_xticks(x, [f"{r['game']}\\n{r['model']}" for r in ours]); ax.set_ylabel("interpolatory accuracy (%)"); ax.legend(); plt.show()'''),
+        ("code", '''import csv
+fig3 = Path(os.environ.get("BC_FIG3", res_dir / "fig3.csv"))
+if fig3.is_file():
+    pts = list(csv.DictReader(open(fig3)))
+    xs = [int(p["train_trajectories"]) for p in pts]; ys = [float(p["val_acc_final"]) for p in pts]
+    plt.plot(xs, ys, "o-"); plt.axvline(240, color="r", ls=":", label="240 (paper's split)")
+    plt.xlabel("training trajectories"); plt.ylabel("validation accuracy (%)"); plt.title("Fig. 3 (paper: +4 points from 240 to 900)"); plt.legend(); plt.show()
+else:
+    print("no", fig3)'''),
+    ],
+}
+
+
+def main() -> None:
+    for name, cells in NB.items():
+        nb = nbf.v4.new_notebook()
+        nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+        nb.cells = [nbf.v4.new_markdown_cell(src) if kind == "md" else nbf.v4.new_code_cell(src) for kind, src in cells]
+        nbf.write(nb, HERE / name)
+
+
+if __name__ == "__main__":
+    main()

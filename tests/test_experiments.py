@@ -1,0 +1,128 @@
+"""The experiments layer: a 2-point sweep, Table III with missing players, synthesize, notebooks."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+
+from bc_lightning import conf_dir
+
+from .test_train import DATA, _cfg, cache  # noqa: F401 - the shared fixture
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory, cache):  # noqa: F811
+    from bc_lightning.train import train
+
+    out = tmp_path_factory.mktemp("quick_combined")
+    res = train(_cfg(out, cache, "model=combined", "eval.interpolatory.episodes=2", "eval.extrapolatory.episodes=2"))
+    return out, res
+
+
+def test_action_groups_for_every_game():
+    from bc_lightning.evaluation.callback import action_labels
+    from bc_lightning.games import GAMES
+    from bc_lightning.synthesize import action_groups
+
+    enduro = action_groups(action_labels("Enduro"))
+    assert [action_labels("Enduro")[i] for i in enduro["left"]] == ["LEFT", "DOWNLEFT", "LEFTFIRE"]
+    assert [action_labels("Enduro")[i] for i in enduro["right"]] == ["RIGHT", "DOWNRIGHT", "RIGHTFIRE"]
+    for g in GAMES:
+        groups = action_groups(action_labels(g))
+        assert groups and all(groups.values()), g
+
+
+def test_synthesize_writes_grids_traversals_and_tensorboard(quick_run, cache, tmp_path):  # noqa: F811
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    from bc_lightning.synthesize import synthesize
+
+    run, res = quick_run
+    with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+        cfg = compose("synthesize", overrides=[f"ckpt={res['checkpoints']['last']}", f"paths.output_dir={tmp_path}",
+                                               f"paths.cache_dir={cache.parent}", *DATA, "samples=64", "top_k=3"])
+    s = synthesize(cfg)
+    assert s["encoded"] == res["dataset"]["train_samples"]
+    for g in ("left", "right", "fire", "noop"):
+        assert (tmp_path / f"synthetic_{g}.png").is_file()
+    assert len(list((tmp_path / "traversal").glob("latent_*.png"))) == 32
+    ea = EventAccumulator(str(tmp_path / "tensorboard"), size_guidance={"images": 0})
+    ea.Reload()
+    assert "synthetic/left" in ea.Tags()["images"] and "traversal/latent_00" in ea.Tags()["images"]
+
+
+def test_synthesize_refuses_a_cnn_checkpoint(tmp_path):
+    import lightning as L
+
+    from bc_lightning.models import CNNImitator
+    from bc_lightning.synthesize import synthesize
+
+    trainer = L.Trainer(max_steps=0, logger=False, enable_checkpointing=False, enable_progress_bar=False)
+    trainer.strategy.connect(CNNImitator(n_actions=4, game="Breakout"))
+    trainer.save_checkpoint(tmp_path / "cnn.ckpt")
+    with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+        cfg = compose("synthesize", overrides=[f"ckpt={tmp_path / 'cnn.ckpt'}", f"paths.output_dir={tmp_path}"])
+    with pytest.raises(ValueError, match="need a VAE model"):
+        synthesize(cfg)
+
+
+def test_table3_skips_and_lists_games_without_a_player(tmp_path, cache):  # noqa: F811
+    from bc_lightning.report import write_report
+    from bc_lightning.train import train
+
+    res = train(_cfg(tmp_path / "qbert", cache, "game=Qbert", "model=cnn", "skip_missing_player=true"))
+    assert res["status"] == "skipped: no player" and "No embedded player for Qbert" in res["reason"]
+    with pytest.raises(Exception):
+        train(_cfg(tmp_path / "qbert2", cache, "game=Qbert", "model=cnn"))
+    md, _ = write_report(tmp_path)
+    assert "Not run, no player available (nothing was substituted): Qbert" in md.read_text()
+
+
+def test_two_point_sweep_writes_summary_with_winner(tmp_path):
+    """hparams_search=mspacman_cnn narrowed to 2 points on the quick preset, with a real multirun."""
+    import gymnasium  # noqa: F401
+    from stable_baselines3 import PPO
+
+    from bc_lightning.envs import make_sb3_vec_env
+
+    venv = make_sb3_vec_env("MsPacman", 1, 0)
+    PPO("CnnPolicy", venv, device="cpu", seed=0).save(tmp_path / "mspacman.zip")
+    venv.close()
+    sweep = tmp_path / "sweep"
+    cmd = [sys.executable, "-m", "bc_lightning.train", "hparams_search=mspacman_cnn", "experiment=quick",
+           "player=file", f"player.path={tmp_path / 'mspacman.zip'}", f"paths.cache_dir={tmp_path / 'cache'}",
+           "data.protocol.max_steps=150", "model.lr=1e-3,1e-2", "model.l2=1e-4", "eval.interpolatory.episodes=2",
+           "eval.extrapolatory.episodes=1", "callbacks.progress_bar=null", "trainer.limit_train_batches=5",
+           f"hydra.sweep.dir={sweep}"]
+    subprocess.run(cmd, check=True, capture_output=True, cwd=REPO, timeout=600)
+    jobs = sorted(sweep.glob("*/results.json"))
+    assert len(jobs) == 2
+    assert {json.loads(p.read_text())["game"] for p in jobs} == {"MsPacman"}
+    text = (sweep / "sweep_summary.md").read_text()
+    rows = [ln for ln in text.splitlines() if ln.startswith("| ") and "model.lr=" in ln]
+    assert len(rows) == 2
+    assert sum(("model.lr=1e-3" in r) or ("model.lr=0.001" in r) for r in rows) == 1
+    assert sum("(winner)" in r for r in rows) == 1 and "Winner:" in text
+
+
+@pytest.mark.parametrize("nb", ["01_dataset.ipynb", "02_latent_space.ipynb", "03_results.ipynb"])
+def test_notebook_executes(nb, quick_run, cache, monkeypatch):  # noqa: F811
+    import nbformat
+    from nbclient import NotebookClient
+
+    run, res = quick_run
+    monkeypatch.setenv("BC_DATASET", res["dataset"]["dir"])
+    monkeypatch.setenv("BC_CKPT", res["checkpoints"]["last"])
+    monkeypatch.setenv("BC_RESULTS", str(run))
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+    book = nbformat.read(REPO / "notebooks" / nb, as_version=4)
+    assert all(not c.get("outputs") for c in book.cells if c.cell_type == "code"), "stored without outputs"
+    NotebookClient(book, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(REPO)}}).execute()
