@@ -15,7 +15,6 @@ the same bytes.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import logging
 import os
@@ -25,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from bc_lightning.rollout import Episode
+from bc_lightning.utils import sha256_file
 
 log = logging.getLogger(__name__)
 
@@ -44,14 +44,6 @@ LABEL_DTYPE = np.dtype(
 
 class DatasetError(RuntimeError):
     """A dataset folder is incomplete, corrupt, or not the one that was asked for."""
-
-
-def sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 22), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def _atomic_write_bytes(path: Path, write) -> None:

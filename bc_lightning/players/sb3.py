@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import logging
 import os
 import zipfile
@@ -14,6 +13,7 @@ from gymnasium import spaces
 
 from bc_lightning.games import check_game, n_actions
 from bc_lightning.players.base import PlayerLoadError, check_player_fits
+from bc_lightning.utils import sha256_file
 
 log = logging.getLogger(__name__)
 
@@ -90,7 +90,7 @@ class SB3Player:
         self.n_actions = int(act_space.n)
         self.name = name or path.stem
         self.path = path
-        self.identity = file_sha256(path)[:16]
+        self.identity = sha256_file(path)[:16]
         # "stable_baselines3.ppo.policies" -> "ppo"; "sb3_contrib.qrdqn.policies" -> "qrdqn"
         self.algo = getattr(data["policy_class"], "__module__", "?").split(".")[-2]
         check_player_fits(self, game, expected)
