@@ -31,14 +31,6 @@ _CUSTOM_OBJECTS = {
 }
 
 
-def file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 class SB3Player:
     """A greedy SB3 policy (DQN, QR-DQN, PPO, A2C, ...) loaded from its zip, on the CPU by default.
 
