@@ -358,8 +358,10 @@ def test_recon_grid_shape() -> None:
 
 @pytest.mark.parametrize(("name", "file"), [("combined", "combined.yaml"), ("cnn", "cnn.yaml"), ("separate", "separate.yaml")])
 def test_hydra_configs_instantiate(name: str, file: str) -> None:
+    # The train config's top-level ``epochs`` (20, the paper's) feeds the separate model's stages.
     cfg = OmegaConf.create(
-        {"game": OmegaConf.load(conf_dir() / "game" / "Pong.yaml"), "model": OmegaConf.load(conf_dir() / "model" / file)}
+        {"epochs": 20, "game": OmegaConf.load(conf_dir() / "game" / "Pong.yaml"),
+         "model": OmegaConf.load(conf_dir() / "model" / file)}
     )
     model = instantiate(cfg.model)
     assert isinstance(model, MODELS[name])
