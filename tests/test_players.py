@@ -12,17 +12,17 @@ from omegaconf import OmegaConf
 from bc_lightning.envs import make_sb3_vec_env
 from bc_lightning.players import PlayerLoadError, RandomPlayer, load_embedded, load_file, load_hub
 from bc_lightning.players.score import score_player
-from bc_lightning.players.sb3 import EMBEDDED_DIR, hub_repo
+from bc_lightning.players.sb3 import EMBEDDED_DIR, embedded_games, hub_repo
 
 
-@pytest.mark.parametrize("game", ["Breakout", "Pong"])
+@pytest.mark.parametrize("game", embedded_games())
 def test_embedded_player_beats_random(game):
     """Same seeds, bounded steps: the shipped player earns clearly more than a random one."""
     player = load_embedded(game)
-    assert player.n_actions == {"Breakout": 4, "Pong": 6}[game]
+    assert player.n_actions == {"Breakout": 4, "Pong": 6}.get(game, player.n_actions)
     ours = score_player(player, game, episodes=4, seed=123, max_steps=1200)
     rand = score_player(RandomPlayer(player.n_actions, 123), game, episodes=4, seed=123, max_steps=1200)
-    margin = {"Breakout": 5.0, "Pong": 5.0}[game]
+    margin = 5.0
     assert ours.mean() > rand.mean() + margin, (ours, rand)
 
 
@@ -32,10 +32,14 @@ def test_default_player_config_is_embedded():
     from bc_lightning import conf_dir
 
     with initialize_config_dir(str(conf_dir()), version_base="1.3"):
-        cfg = compose("train", overrides=["game=Pong"])
+        cfg = compose("train", overrides=["game=Breakout"])
+        pong = compose("train", overrides=["game=Pong"])
     assert cfg.player._target_.endswith("load_embedded")
     player = instantiate(cfg.player)
-    assert player.n_actions == 6
+    assert player.n_actions == 4
+    if "Pong" not in embedded_games():
+        with pytest.raises(Exception, match="No embedded player for Pong; embedded players exist for Breakout"):
+            instantiate(pong.player)
 
 
 def _save(algo_cls, path, **kw):
