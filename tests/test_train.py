@@ -140,7 +140,7 @@ def test_ddp_two_cpu_ranks_train_disjoint_shards(tmp_path, cache):
     subprocess.run(cmd, check=True, capture_output=True, cwd=Path(__file__).resolve().parents[1], timeout=400)
     got = [json.loads((rec / f"rank{r}.json").read_text()) for r in (0, 1)]
     assert got[0]["pid"] != got[1]["pid"], "two processes"
-    reader = DatasetReader(next(Path(cache).iterdir()), verify="none")
+    reader = DatasetReader(json.loads((tmp_path / "results.json").read_text())["dataset"]["dir"], verify="none")
     dm = AtariDataModule(reader, base_trajectories=TINY_TRAJ)
     for r in (0, 1):
         dm.trainer = SimpleNamespace(world_size=2, global_rank=r)
