@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import tempfile
 
-import numpy as np
 import torch
 from common import Timer, raw_emulator_steps_per_s
 from stable_baselines3.common.env_util import make_atari_env

@@ -20,7 +20,7 @@ from typing import ClassVar
 import lightning as L
 import torch
 from lightning.pytorch.loggers import TensorBoardLogger
-from torch import Tensor, nn
+from torch import Tensor
 from torchmetrics.classification import MulticlassAccuracy
 
 from bc_lightning.games import GAMES
