@@ -13,9 +13,8 @@ import json
 import sys
 from pathlib import Path
 
+from bc_lightning.models import MODELS
 from bc_lightning.paper import TABLE1, TABLE3
-
-MODELS = ("combined", "cnn", "separate")
 
 
 def collect(root: Path) -> list[dict]:
@@ -50,7 +49,7 @@ def collect(root: Path) -> list[dict]:
                 row["val_acc_best"] = 100 * v["val_acc_best"]
             key = (row["game"], model)
             rows[key] = {**rows.get(key, {}), **{k: x for k, x in row.items() if x is not None}}
-    return sorted(rows.values(), key=lambda r: (r["game"], MODELS.index(r["model"]) if r["model"] in MODELS else 9))
+    return sorted(rows.values(), key=lambda r: (r["game"], list(MODELS).index(r["model"]) if r["model"] in MODELS else 9))
 
 
 def _cell(row: dict, c: str) -> str:

@@ -18,6 +18,17 @@ PAPER_WEIGHTS = REPO.parent / "shared" / "paper" / "weights"
 TINY_TRAJ = 18
 
 
+@pytest.fixture(scope="module")
+def one_torch_thread():
+    """Tiny CPU training runs are fastest on one thread (and far slower on a busy 2-core box)."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 @pytest.fixture(scope="session")
 def breakout_player():
     from bc_lightning.players import load_embedded

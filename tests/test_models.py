@@ -37,13 +37,7 @@ N_ACTIONS = 4  # Breakout
 GAME = "Breakout"
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _one_thread():
-    """These tiny CPU runs are fastest on one thread (and far slower on a busy multi-core box)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def n_params(module: nn.Module) -> int:

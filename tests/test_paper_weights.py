@@ -23,15 +23,10 @@ from bc_lightning.models.losses import recon_bce_per_sample
 WEIGHTS = Path(__file__).resolve().parents[2] / "shared" / "paper" / "weights" / "Breakout_combined_vae.npz"
 N_STACKS = 100
 
-pytestmark = pytest.mark.skipif(not WEIGHTS.is_file(), reason=f"paper weights not found at {WEIGHTS}")
-
-
-@pytest.fixture(scope="module", autouse=True)
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = [
+    pytest.mark.skipif(not WEIGHTS.is_file(), reason=f"paper weights not found at {WEIGHTS}"),
+    pytest.mark.usefixtures("one_torch_thread"),
+]
 
 
 @pytest.fixture(scope="module")
