@@ -135,7 +135,10 @@ class AtariVecEnv:
         sticky_p: float = 0.25,
         terminal_on_life_loss: bool = True,
         max_steps: int = 27_000,
+        obs_out: np.ndarray | None = None,
     ) -> None:
+        """``obs_out``: an optional (n_envs, 4, 84, 84) uint8 buffer to hold :attr:`obs` (shared
+        memory, when a worker process plays these slots for :class:`ParallelAtariVecEnv`)."""
         if not 0.0 <= sticky_p <= 1.0:
             raise ValueError(f"sticky_p must be in [0, 1], got {sticky_p}")
         self.game = game
@@ -146,10 +149,14 @@ class AtariVecEnv:
         self.max_steps = max_steps
         self.envs = [make_env(game, terminal_on_life_loss=terminal_on_life_loss) for _ in range(n_envs)]
         self.fast_reseed = game in FAST_RESEED_GAMES
-        self._loaded = [False] * n_envs
+        # gym.make has loaded the ROM already; for a fast-reseed game the first trajectory need
+        # not load it a second time (tests/test_envs.py checks a fresh env as well).
+        self._loaded = [self.fast_reseed] * n_envs
         self._life_wrappers = [_find_wrapper(e, EpisodicLifeEnv) for e in self.envs]
         #: (n_envs, 4, 84, 84) uint8: the observation each slot's player acts on next.
-        self.obs = np.zeros((n_envs, STACK, *FRAME_SHAPE), dtype=np.uint8)
+        self.obs = np.zeros((n_envs, STACK, *FRAME_SHAPE), dtype=np.uint8) if obs_out is None else obs_out
+        if self.obs.shape != (n_envs, STACK, *FRAME_SHAPE) or self.obs.dtype != np.uint8:
+            raise ValueError(f"obs_out must be uint8 {(n_envs, STACK, *FRAME_SHAPE)}, got {self.obs.dtype} {self.obs.shape}")
         self.active = np.zeros(n_envs, dtype=bool)
         self.steps = np.zeros(n_envs, dtype=np.int64)
         self._prev = np.full(n_envs, -1, dtype=np.int64)
@@ -197,6 +204,9 @@ class AtariVecEnv:
         self.steps[i] = 0
         self.active[i] = True
 
+    def wait(self) -> None:
+        """No-op here; :class:`~bc_lightning.envs_workers.ParallelAtariVecEnv` waits for its workers."""
+
     def check_actions(self, selected: np.ndarray) -> None:
         bad = (selected < 0) | (selected >= self.n_actions)
         if np.any(bad & self.active):
@@ -242,3 +252,28 @@ class AtariVecEnv:
     def close(self) -> None:
         for e in self.envs:
             e.close()
+
+
+def make_vec_env(
+    game: str,
+    n_envs: int,
+    *,
+    workers: int = 0,
+    sticky_p: float = 0.25,
+    terminal_on_life_loss: bool = True,
+    max_steps: int = 27_000,
+) -> AtariVecEnv:
+    """The lockstep env that generation and evaluation use: in-process, or over worker processes.
+
+    ``workers=0`` plays all slots in this process. ``workers=W > 0`` spreads the slots over W
+    processes (see :class:`~bc_lightning.envs_workers.ParallelAtariVecEnv`), so that the
+    emulators use every core while the player's forward pass runs here. Both give the same
+    observations and results bit for bit; only the wall time differs.
+    """
+    kw = dict(sticky_p=sticky_p, terminal_on_life_loss=terminal_on_life_loss, max_steps=max_steps)
+    workers = min(workers, n_envs)
+    if workers <= 0:
+        return AtariVecEnv(game, n_envs, **kw)
+    from bc_lightning.envs_workers import ParallelAtariVecEnv
+
+    return ParallelAtariVecEnv(game, n_envs, workers=workers, **kw)

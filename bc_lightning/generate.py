@@ -24,7 +24,7 @@ def generate(cfg: DictConfig) -> dict:
     protocol = Protocol.from_config(cfg.data.protocol)
     _, info = ensure_dataset(
         cfg.game.name, player, protocol, cfg.data.cache_root,
-        n_envs=cfg.data.n_envs, trajectories=cfg.get("trajectories"), verify=cfg.data.verify,
+        n_envs=cfg.data.n_envs, workers=cfg.data.workers, trajectories=cfg.get("trajectories"), verify=cfg.data.verify,
     )
     info["player"] = player.name
     return info

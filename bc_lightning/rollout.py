@@ -89,14 +89,17 @@ def rollout(
     episodes: list[Episode | None] = [None] * env.n_envs
     steps = 0
 
-    def start(slot: int) -> None:
-        spec = queue.pop()
-        env.begin(slot, spec.seed, spec.random_actions)
-        episodes[slot] = Episode(spec=spec, prefix=env.obs[slot, :3].copy(), extras={k: [] for k in observers})
+    def start(slots: list[int]) -> None:
+        # Begin them all before reading any observation, so that worker processes play their
+        # random phases side by side.
+        specs = [queue.pop() for _ in slots[: len(queue)]]
+        for slot, spec in zip(slots, specs):
+            env.begin(slot, spec.seed, spec.random_actions)
+        env.wait()
+        for slot, spec in zip(slots, specs):
+            episodes[slot] = Episode(spec=spec, prefix=env.obs[slot, :3].copy(), extras={k: [] for k in observers})
 
-    for slot in range(env.n_envs):
-        if queue:
-            start(slot)
+    start(list(range(env.n_envs)))
     while env.active.any():
         obs = env.obs
         active = np.flatnonzero(env.active)
@@ -114,6 +117,7 @@ def rollout(
                 ep.extras[k].append(int(v[i]))
         res = env.step(selected)
         steps += len(active)
+        ended = []
         for i in active:
             ep = episodes[i]
             ep.taken.append(int(res.taken[i]))
@@ -124,6 +128,7 @@ def rollout(
                 ep.truncated = bool(res.truncated[i])
                 episodes[i] = None
                 on_end(ep)
-                if queue:
-                    start(i)
+                ended.append(int(i))
+        if ended and queue:
+            start(ended)
     return steps

@@ -43,6 +43,7 @@ def build_datamodule(cfg: DictConfig, player):
     protocol = Protocol.from_config(d.protocol)
     need = trajectories_needed(protocol, d.split, d.train_trajectories)
     reader, info = ensure_dataset(cfg.game.name, player, protocol, d.cache_root, n_envs=d.n_envs,
+                                  workers=d.workers,
                                   trajectories=need, verify=d.verify)
     dm = AtariDataModule(
         reader,
@@ -80,6 +81,11 @@ def train(cfg: DictConfig) -> dict:
     game = check_game(cfg.game.name)
     out_dir = Path(cfg.paths.output_dir)
     L.seed_everything(cfg.seed, workers=True)
+    if cfg.get("torch_threads"):
+        import torch
+
+        # Two 1-thread runs side by side beat one 2-thread run on a 2-core machine.
+        torch.set_num_threads(int(cfg.torch_threads))
 
     from bc_lightning.players import PlayerLoadError
 

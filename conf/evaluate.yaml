@@ -11,6 +11,7 @@ defaults:
 checkpoints: []                  # imitator checkpoints of any of the three models
 conditions: [interpolatory, extrapolatory]
 n_envs: 16
+workers: 2                       # emulator processes (0: all in this process); same results either way
 force: false                     # evaluate even when episode seeds overlap the training data's
 
 hydra:

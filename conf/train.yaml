@@ -20,6 +20,7 @@ defaults:
 seed: 0
 epochs: 20             # the paper's 20 (each stage of the Separate VAE gets this many)
 ckpt_path: null        # "last" resumes the run in hydra.run.dir from checkpoints/last.ckpt
+torch_threads: null    # e.g. 1 to run two trainings side by side on 2 cores
 tags: []
 optimized_metric: val/acc    # what a sweep optimizes (the run's return value)
 optimized_mode: max

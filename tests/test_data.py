@@ -38,7 +38,8 @@ def test_protocol_mix_and_seeds():
 
 def test_generation_is_deterministic(tiny_dataset, breakout_player, tiny_protocol, tmp_path):
     reader, info, _ = tiny_dataset
-    again, _ = ensure_dataset("Breakout", breakout_player, tiny_protocol, tmp_path, n_envs=4)
+    # Another slot count, and the emulators in 2 worker processes: the bytes must not change.
+    again, _ = ensure_dataset("Breakout", breakout_player, tiny_protocol, tmp_path, n_envs=4, workers=2)
     assert _checksums(again) == _checksums(reader)
     a = Path(reader.root, "manifest.json").read_bytes()
     b = Path(again.root, "manifest.json").read_bytes()

@@ -7,7 +7,7 @@ import pytest
 from stable_baselines3.common.env_util import make_atari_env
 from stable_baselines3.common.vec_env import VecFrameStack
 
-from bc_lightning.envs import AtariVecEnv, make_env
+from bc_lightning.envs import AtariVecEnv, make_env, make_vec_env
 from bc_lightning.games import GAMES, UnknownGameError, check_game
 
 
@@ -112,9 +112,10 @@ def test_out_of_range_action_refused():
 def test_fast_reseed_is_bit_identical_to_a_full_seeded_reset(game):
     """The fast path of AtariVecEnv.begin must equal reset(seed=...) exactly, for every game it serves."""
     full = make_env(game, terminal_on_life_loss=False)
+    # The first seed plays on a freshly built env (the ROM loaded by gym.make only), the others
+    # after a trajectory from another seed.
     fast = AtariVecEnv(game, 1, sticky_p=0.0, terminal_on_life_loss=False, max_steps=250)
-    fast.begin(0, 12345)  # the ROM is loaded once, with another seed
-    for seed in (7, 99):
+    for seed in (7, 99, 5):
         fast.begin(0, seed)
         frame, _ = full.reset(seed=seed)
         assert np.array_equal(fast.obs[0, -1], frame[..., 0])
@@ -127,3 +128,49 @@ def test_fast_reseed_is_bit_identical_to_a_full_seeded_reset(game):
             if res.done[0]:
                 break
             assert np.array_equal(fast.obs[0, -1], frame[..., 0])
+
+
+def _play(env, specs, player=None):
+    from bc_lightning.rollout import rollout
+
+    class _Random:  # a seeded stand-in for a policy; the point here is the env, not the player
+        def __init__(self):
+            self.rng = np.random.default_rng(0)
+
+        def act(self, obs):
+            return self.rng.integers(0, env.n_actions, size=len(obs))
+
+    eps = []
+    rollout(env, player or _Random(), specs, eps.append)
+    env.close()
+    return {e.spec.index: e for e in eps}
+
+
+def test_worker_processes_give_the_same_episodes_bit_for_bit(breakout_player):
+    """make_vec_env(workers=2) plays the same trajectories as the in-process env, byte for byte."""
+    from bc_lightning.rollout import EpisodeSpec
+
+    specs = [EpisodeSpec(i, 500 + i, (0, 30, 45)[i % 3]) for i in range(7)]
+    ours = _play(make_vec_env("Breakout", 4, workers=0, max_steps=150), specs, breakout_player)
+    par = make_vec_env("Breakout", 4, workers=2, max_steps=150)
+    assert type(par).__name__ == "ParallelAtariVecEnv"
+    theirs = _play(par, specs, breakout_player)
+    assert sorted(ours) == sorted(theirs) == list(range(7))
+    for i, a in ours.items():
+        b = theirs[i]
+        assert np.array_equal(a.prefix, b.prefix)
+        assert np.array_equal(np.stack(a.frames), np.stack(b.frames)), i
+        for k, v in a.arrays().items():
+            assert np.array_equal(v, b.arrays()[k]), (i, k)
+
+
+def test_a_dead_worker_is_reported_not_hung():
+    env = make_vec_env("Breakout", 2, workers=2)
+    env.begin(0, 1)
+    env.begin(1, 2)
+    env.wait()
+    env._procs[1].kill()  # noqa: SLF001 - simulate a crashed emulator process
+    env._procs[1].wait()  # noqa: SLF001
+    with pytest.raises(RuntimeError, match="worker 1 for Breakout died"):
+        env.step(np.zeros(2, np.int64))
+    env.close()

@@ -21,7 +21,7 @@ from bc_lightning.data.store import (
     committed_records,
     write_trajectory,
 )
-from bc_lightning.envs import AtariVecEnv
+from bc_lightning.envs import make_vec_env
 from bc_lightning.games import check_game
 from bc_lightning.players.base import Player, check_player_fits
 from bc_lightning.games import n_actions
@@ -96,6 +96,7 @@ def ensure_dataset(
     cache_root: str | Path,
     *,
     n_envs: int = 16,
+    workers: int = 0,
     trajectories: int | None = None,
     verify: str = "full",
 ) -> tuple[DatasetReader, dict]:
@@ -135,9 +136,10 @@ def ensure_dataset(
         if done:
             log.info("resuming %s: %d of %d trajectories already committed", root, len(done), n)
         if todo:
-            env = AtariVecEnv(
+            env = make_vec_env(
                 game,
                 min(n_envs, len(todo)),
+                workers=workers,
                 sticky_p=protocol.sticky_p,
                 terminal_on_life_loss=protocol.terminal_on_life_loss,
                 max_steps=protocol.max_steps,

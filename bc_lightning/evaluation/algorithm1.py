@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from bc_lightning.data.protocol import Protocol
-from bc_lightning.envs import AtariVecEnv
+from bc_lightning.envs import make_vec_env
 from bc_lightning.games import n_actions
 from bc_lightning.players.base import Player, check_player_fits
 from bc_lightning.rollout import Episode, rollout
@@ -89,6 +89,7 @@ def evaluate(
     cond: Condition,
     *,
     n_envs: int = 16,
+    workers: int = 0,
     training_seeds: Iterable[int] = (),
     force: bool = False,
 ) -> dict[str, dict]:
@@ -107,7 +108,7 @@ def evaluate(
     check_seeds(cond, training_seeds, force=force)
     # The VAE imitators predict from a sampled z: fix the noise so a rerun gives the same numbers.
     torch.manual_seed(cond.seed)
-    env = AtariVecEnv(game, min(n_envs, cond.episodes), sticky_p=cond.sticky_p,
+    env = make_vec_env(game, min(n_envs, cond.episodes), workers=workers, sticky_p=cond.sticky_p,
                       terminal_on_life_loss=cond.terminal_on_life_loss, max_steps=cond.max_steps)
     episodes: list[Episode] = []
     t0 = time.time()

@@ -50,18 +50,20 @@ class Algorithm1Callback(L.Callback):
         game: the game's name.
         conditions: name -> condition config (``interpolatory``, ``extrapolatory``).
         n_envs: environments in lockstep.
+        workers: emulator worker processes (0: all in this process).
         every_n_epochs: also run a cheap version every N epochs (0: never), with
             ``periodic_episodes`` episodes per condition, logged under ``eval_periodic/``.
         output_dir: where the per-episode CSV and confusion PNGs go (default: the trainer's root).
         force: evaluate even if episode seeds overlap training seeds (warns loudly).
     """
 
-    def __init__(self, player: Player, game: str, conditions: dict, n_envs: int = 16, every_n_epochs: int = 0,
+    def __init__(self, player: Player, game: str, conditions: dict, n_envs: int = 16, workers: int = 0, every_n_epochs: int = 0,
                  periodic_episodes: int = 30, output_dir: str | None = None, force: bool = False) -> None:
         self.player = player
         self.game = game
         self.conditions = [Condition.from_config(c) for c in conditions.values()]
         self.n_envs = n_envs
+        self.workers = workers
         self.every_n_epochs = every_n_epochs
         self.periodic_episodes = periodic_episodes
         self.output_dir = output_dir
@@ -77,7 +79,7 @@ class Algorithm1Callback(L.Callback):
         out = {}
         for cond in conds:
             res = evaluate(self.player, {name: pl_module}, self.game, cond, n_envs=self.n_envs,
-                           training_seeds=seeds, force=self.force)[name]
+                           workers=self.workers, training_seeds=seeds, force=self.force)[name]
             log_condition(trainer, f"{prefix}/{cond.name}", res, self._labels, trainer.global_step)
             log.info("%s %s: %.2f%% +- %.2f (%d episodes, %d steps, %.0f s)", prefix, cond.name, 100 * res["mean"],
                      100 * res["se2"], res["episodes"], res["steps"], res["wall_time_s"])

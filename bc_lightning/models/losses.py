@@ -26,7 +26,8 @@ def recon_bce_per_sample(logits: Tensor, target: Tensor) -> Tensor:
     Returns:
         (N,) float.
     """
-    per_pixel = F.binary_cross_entropy_with_logits(logits, target, reduction="none")
+    # Under bf16 autocast the decoder emits bf16 logits; a sum over 28,224 pixels needs fp32.
+    per_pixel = F.binary_cross_entropy_with_logits(logits.float(), target.float(), reduction="none")
     return per_pixel.mean(dim=1).sum(dim=(1, 2))
 
 
@@ -47,6 +48,7 @@ def kl_divergence(mean: Tensor, logvar: Tensor) -> Tensor:
     Returns:
         Scalar float.
     """
+    mean, logvar = mean.float(), logvar.float()  # fp32 even under bf16 autocast
     return -0.5 * torch.mean(1.0 + logvar - mean.pow(2) - logvar.exp())
 
 
@@ -60,7 +62,7 @@ def prediction_loss(logits: Tensor, actions: Tensor) -> Tensor:
     Returns:
         Scalar float.
     """
-    return F.cross_entropy(logits, actions)
+    return F.cross_entropy(logits.float(), actions)
 
 
 def combined_loss(

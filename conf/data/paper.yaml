@@ -1,6 +1,7 @@
 # SPEC section 3: 300 trajectories, 200 normal starts, 50 after 75 and 50 after 100 random actions.
 cache_root: ${paths.cache_dir}/datasets
 n_envs: 16            # environments stepped in lockstep during generation
+workers: 2            # emulator processes for those envs (0: all in this process); same bytes either way
 verify: full          # full: checksums on open; size: sizes only; none
 protocol:
   trajectories: 300

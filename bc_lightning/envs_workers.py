@@ -1,0 +1,209 @@
+"""The lockstep env over worker processes, so that emulation uses every core.
+
+:class:`ParallelAtariVecEnv` has the interface of :class:`~bc_lightning.envs.AtariVecEnv` that
+:func:`bc_lightning.rollout.rollout` uses (``obs``, ``active``, ``begin``, ``step``, ``close``).
+Its slots are split into contiguous blocks, one per worker; each worker runs an ordinary
+``AtariVecEnv`` over its block and writes its observations straight into one shared
+(n_envs, 4, 84, 84) uint8 buffer, so no frame is pickled. Every trajectory depends on its own
+seed only, so the split changes nothing in the results.
+
+Why processes and not threads: the emulator step, the preprocessing and the frame copies hold
+the GIL for most of their time, and threads measured no faster than one process.
+
+Why ``python -m bc_lightning.envs_workers`` and not ``multiprocessing``: its spawn and
+forkserver modes re-run the caller's ``__main__`` in every worker, which breaks any user script
+without an ``if __name__ == "__main__"`` guard, and fork is unsafe once torch's OpenMP pool or
+OpenCV's threads exist. A plain subprocess with a socket and a memory-mapped buffer has neither
+problem.
+
+``begin`` does not wait: the worker plays the random phase while the main process starts other
+slots, and the next read of ``obs`` or the next ``step`` waits for it.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import traceback
+from multiprocessing.connection import Connection
+from pathlib import Path
+
+import numpy as np
+
+from bc_lightning.envs import FRAME_SHAPE, STACK, AtariVecEnv, StepResult
+from bc_lightning.games import n_actions
+
+log = logging.getLogger(__name__)
+
+
+def _shared_dir() -> str | None:
+    """RAM-backed /dev/shm where it exists, so the observation buffer never touches a disk."""
+    return "/dev/shm" if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK) else None
+
+
+def _worker(conn: Connection) -> None:
+    """Worker main loop: receive the set-up, then play slots [lo, hi) until told to close."""
+    try:
+        path, n_total, lo, hi, game, kw = conn.recv()
+        full = np.memmap(path, dtype=np.uint8, mode="r+", shape=(n_total, STACK, *FRAME_SHAPE))
+        env = AtariVecEnv(game, hi - lo, obs_out=full[lo:hi], **kw)
+        conn.send(("ok", None))
+    except BaseException:  # noqa: BLE001 - report any start-up failure to the parent
+        conn.send(("error", traceback.format_exc()))
+        return
+    try:
+        while True:
+            cmd, arg = conn.recv()
+            if cmd == "begin":
+                env.begin(*arg)
+                conn.send(("ok", None))
+            elif cmd == "step":
+                conn.send(("ok", env.step(arg)))
+            elif cmd == "close":
+                break
+    except (EOFError, ConnectionError, KeyboardInterrupt):
+        pass  # the parent went away: nothing to report to
+    except BaseException:  # noqa: BLE001
+        conn.send(("error", traceback.format_exc()))
+    finally:
+        env.close()
+
+
+class ParallelAtariVecEnv:
+    """``n_envs`` lockstep slots spread over ``workers`` processes. See the module docstring."""
+
+    def __init__(
+        self,
+        game: str,
+        n_envs: int,
+        *,
+        workers: int = 2,
+        sticky_p: float = 0.25,
+        terminal_on_life_loss: bool = True,
+        max_steps: int = 27_000,
+    ) -> None:
+        if not 0.0 <= sticky_p <= 1.0:
+            raise ValueError(f"sticky_p must be in [0, 1], got {sticky_p}")
+        self.game = game
+        self.n_envs = n_envs
+        self.n_actions = n_actions(game)
+        workers = max(1, min(workers, n_envs))
+        fd, path = tempfile.mkstemp(prefix="bc_lightning_obs_", dir=_shared_dir())
+        os.close(fd)
+        shape = (n_envs, STACK, *FRAME_SHAPE)
+        self.obs = np.memmap(path, dtype=np.uint8, mode="w+", shape=shape)
+        self.active = np.zeros(n_envs, dtype=bool)
+        bounds = np.linspace(0, n_envs, workers + 1).round().astype(int)
+        self._blocks = [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
+        self._owner = np.repeat(np.arange(workers), np.diff(bounds))
+        kw = dict(sticky_p=sticky_p, terminal_on_life_loss=terminal_on_life_loss, max_steps=max_steps)
+        self._conns: list[Connection] = []
+        self._procs: list[subprocess.Popen] = []
+        self._pending = [0] * workers
+        # The workers never run torch; one thread each keeps them off the player's cores.
+        env = {**os.environ, "OMP_NUM_THREADS": "1"}
+        try:
+            for lo, hi in self._blocks:
+                ours, theirs = socket.socketpair()
+                proc = subprocess.Popen(
+                    [sys.executable, "-m", "bc_lightning.envs_workers", str(theirs.fileno())],
+                    pass_fds=[theirs.fileno()], env=env, stdin=subprocess.DEVNULL,
+                )
+                theirs.close()
+                conn = Connection(ours.detach())
+                conn.send((path, n_envs, lo, hi, game, kw))
+                self._conns.append(conn)
+                self._procs.append(proc)
+            for w in range(workers):
+                self._recv(w)
+        finally:
+            # Every worker has mapped the buffer (or failed): the name is no longer needed.
+            Path(path).unlink(missing_ok=True)
+
+    def _died(self, w: int) -> RuntimeError:
+        code = self._procs[w].poll()
+        self.close()
+        return RuntimeError(f"environment worker {w} for {self.game} died (exit code {code}); its unfinished "
+                            "episodes are discarded (finished ones are kept, and generation resumes on a rerun).")
+
+    def _send(self, w: int, msg: tuple) -> None:
+        try:
+            self._conns[w].send(msg)
+        except (OSError, ValueError):  # broken pipe or a closed connection
+            raise self._died(w) from None
+
+    def _recv(self, w: int):
+        try:
+            status, payload = self._conns[w].recv()
+        except (EOFError, OSError):
+            raise self._died(w) from None
+        if status == "error":
+            self.close()
+            raise RuntimeError(f"environment worker {w} for {self.game} failed:\n{payload}")
+        return payload
+
+    def _sync(self) -> None:
+        for w, n in enumerate(self._pending):
+            for _ in range(n):
+                self._recv(w)
+            self._pending[w] = 0
+
+    def begin(self, i: int, seed: int, n_random: int = 0) -> None:
+        """Start a trajectory in slot ``i`` (see :meth:`AtariVecEnv.begin`); returns before it is ready."""
+        if seed < 0:
+            raise ValueError(f"seeds must be non-negative, got {seed}")
+        w = int(self._owner[i])
+        self._send(w, ("begin", (i - self._blocks[w][0], seed, n_random)))
+        self._pending[w] += 1
+        self.active[i] = True
+
+    def wait(self) -> None:
+        """Block until every started trajectory is ready, so that :attr:`obs` is current."""
+        self._sync()
+
+    def check_actions(self, selected: np.ndarray) -> None:
+        bad = (selected < 0) | (selected >= self.n_actions)
+        if np.any(bad & self.active):
+            raise ValueError(
+                f"player returned action(s) {np.unique(selected[bad]).tolist()} outside "
+                f"{self.game}'s {self.n_actions} actions"
+            )
+
+    def step(self, selected: np.ndarray) -> StepResult:
+        """Step every active slot with its selected action, shape (n_envs,) int."""
+        selected = np.asarray(selected, dtype=np.int64)
+        self.check_actions(selected)
+        self._sync()
+        for w, (lo, hi) in enumerate(self._blocks):
+            self._send(w, ("step", selected[lo:hi]))
+        parts = [self._recv(w) for w in range(len(self._blocks))]
+        fields = StepResult.__dataclass_fields__
+        res = StepResult(**{f: np.concatenate([getattr(p, f) for p in parts]) for f in fields})
+        self.active &= ~res.done
+        return res
+
+    def close(self) -> None:
+        for c in self._conns:
+            try:
+                c.send(("close", None))
+                c.close()
+            except (OSError, ValueError):
+                pass
+        for p in self._procs:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        self._conns, self._procs = [], []
+
+    def __del__(self) -> None:
+        if getattr(self, "_procs", None):
+            self.close()
+
+
+if __name__ == "__main__":
+    _worker(Connection(int(sys.argv[1])))
