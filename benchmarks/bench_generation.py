@@ -1,8 +1,10 @@
 """Trajectory generation against the raw emulator and a plain single-env SB3 loop, in one run.
 
-    python benchmarks/bench_generation.py [--game Breakout] [--trajectories 24] [--envs 16]
+    python benchmarks/bench_generation.py [--game Breakout] [--trajectories 48] [--envs 16] [--workers 0,2]
 
-Ours: lockstep AtariVecEnv slots, one batched player call per step, frames written to disk.
+Ours: lockstep AtariVecEnv slots, one batched player call per step, frames written to disk; with
+``workers=0`` all emulators run in this process, with ``workers=2`` in two worker processes.
+Each wall time includes building the envs (ROM loads), the random phases and the disk writes.
 SB3 loop: make_atari_env(n_envs=1) + VecFrameStack, the same player called on each single
 observation, nothing stored. Raw: the bare emulator at frame skip 4 with no player.
 """
@@ -35,21 +37,27 @@ def sb3_loop(game: str, player, steps: int) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--game", default="Breakout")
-    ap.add_argument("--trajectories", type=int, default=24)
+    ap.add_argument("--trajectories", type=int, default=48)
     ap.add_argument("--envs", type=int, default=16)
+    ap.add_argument("--workers", default="0,2")
     a = ap.parse_args()
     torch.set_num_threads(2)
     player = load_embedded(a.game)
     raw = raw_emulator_steps_per_s(a.game)
-    with tempfile.TemporaryDirectory() as tmp:
-        _, info = ensure_dataset(a.game, player, Protocol(trajectories=a.trajectories), tmp, n_envs=a.envs)
-    ours = info["generated_steps"] / info["wall_time_s"]
+    ours = {}
+    for w in (int(x) for x in a.workers.split(",")):
+        with tempfile.TemporaryDirectory() as tmp:
+            _, info = ensure_dataset(a.game, player, Protocol(trajectories=a.trajectories), tmp, n_envs=a.envs,
+                                     workers=w)
+        ours[w] = info["generated_steps"] / info["wall_time_s"]
     sb3 = sb3_loop(a.game, player, min(info["generated_steps"], 3000))
     print(f"{a.game} generation with {player.name}, agent steps/s (recorded steps; random phases not counted):")
     print(f"  raw emulator, no player              {raw:8.0f}")
-    print(f"  bc_lightning generate ({a.envs} envs)      {ours:8.0f}   = {ours / sb3:.2f}x the SB3 loop, {ours / raw:.2f}x raw")
+    for w, v in ours.items():
+        print(f"  bc_lightning generate, {a.envs} envs, {w} workers {v:8.0f}   = {v / sb3:.2f}x the SB3 loop, "
+              f"{v / raw:.2f}x raw")
     print(f"  plain single-env SB3 loop + player   {sb3:8.0f}   = {sb3 / raw:.2f}x raw")
-    print(f"  ({info['generated_steps']} steps in {info['summary']['trajectories']} trajectories, {info['wall_time_s']:.1f} s)")
+    print(f"  ({info['generated_steps']} steps in {info['summary']['trajectories']} trajectories per run)")
 
 
 if __name__ == "__main__":
