@@ -206,4 +206,9 @@ class ParallelAtariVecEnv:
 
 
 if __name__ == "__main__":
+    import cv2
+
+    # An 84x84 resize is far too small to split; OpenCV's own threads would only make the two
+    # workers fight over the cores.
+    cv2.setNumThreads(1)
     _worker(Connection(int(sys.argv[1])))
