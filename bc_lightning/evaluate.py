@@ -35,7 +35,13 @@ def training_seeds(cfg: DictConfig, player) -> set[int]:
 def evaluate_checkpoints(cfg: DictConfig) -> dict:
     from hydra.utils import instantiate
 
-    from bc_lightning.evaluation.algorithm1 import Condition, confusion_figure, evaluate, summary_row, write_per_episode_csv
+    from bc_lightning.evaluation.algorithm1 import (
+        Condition,
+        confusion_figure,
+        evaluate,
+        summary_row,
+        write_per_episode_csv,
+    )
     from bc_lightning.evaluation.callback import action_labels
     from bc_lightning.games import check_game, n_actions
     from bc_lightning.models import load_imitator

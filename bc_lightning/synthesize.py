@@ -139,7 +139,7 @@ def synthesize(cfg: DictConfig) -> dict:
     groups = action_groups(meanings)
     tb = SummaryWriter(str(out / "tensorboard"))
     summary = {"game": game, "ckpt": str(cfg.ckpt), "prior": cfg.prior, "samples": int(cfg.samples),
-               "encoded": int(len(zm)), "groups": {}, "predicted_action_share": {}}
+               "encoded": len(zm), "groups": {}, "predicted_action_share": {}}
     pred = probs.argmax(1)
     for a, m in enumerate(meanings):
         summary["predicted_action_share"][m] = float((pred == a).mean())

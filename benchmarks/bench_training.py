@@ -42,7 +42,7 @@ def plain_loop(model, loader, steps: int, bf16: bool = False) -> float:
                 it = iter(loader)
                 batch = next(it)
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-                loss, _, _ = model._losses(batch)  # noqa: SLF001 - the very loss Lightning runs
+                loss, _, _ = model._losses(batch)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()

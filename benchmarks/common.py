@@ -17,7 +17,7 @@ def raw_emulator_steps_per_s(game: str, seconds: float = 5.0, seed: int = 0) -> 
     env = gym.make(f"{game}NoFrameskip-v4")
     env.reset(seed=seed)
     ale = env.unwrapped.ale
-    actions = env.unwrapped._action_set  # noqa: SLF001 - the minimal action set
+    actions = env.unwrapped._action_set
     rng = np.random.default_rng(seed)
     steps, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < seconds:

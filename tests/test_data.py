@@ -11,7 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bc_lightning.data.datamodule import AtariDataModule, split_trajectories, subset_trajectories
+from bc_lightning.data.datamodule import (
+    AtariDataModule,
+    split_trajectories,
+    subset_trajectories,
+)
 from bc_lightning.data.generate import ensure_dataset
 from bc_lightning.data.protocol import Protocol
 from bc_lightning.data.store import DatasetError, DatasetReader
@@ -136,7 +140,7 @@ def test_other_player_gets_its_own_dataset(tiny_dataset, tiny_protocol):
 def test_split_counts_paper_protocol():
     recs = [{"index": s.index, "random_actions": s.random_actions} for s in Protocol().specs()]
     train, val = split_trajectories(recs, base=300)
-    by = lambda idx: [sum(recs[i]["random_actions"] == m for i in idx) for m in (0, 75, 100)]  # noqa: E731
+    by = lambda idx: [sum(recs[i]["random_actions"] == m for i in idx) for m in (0, 75, 100)]
     assert by(train) == [160, 40, 40] and by(val) == [40, 10, 10]
     assert not set(train) & set(val)
     more = recs + [{"index": 300 + i, "random_actions": Protocol().random_actions(300 + i)} for i in range(600)]

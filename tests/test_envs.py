@@ -169,8 +169,8 @@ def test_a_dead_worker_is_reported_not_hung():
     env.begin(0, 1)
     env.begin(1, 2)
     env.wait()
-    env._procs[1].kill()  # noqa: SLF001 - simulate a crashed emulator process
-    env._procs[1].wait()  # noqa: SLF001
+    env._procs[1].kill()
+    env._procs[1].wait()
     with pytest.raises(RuntimeError, match="worker 1 for Breakout died"):
         env.step(np.zeros(2, np.int64))
     env.close()

@@ -10,7 +10,13 @@ import pytest
 import torch
 
 from bc_lightning.data.protocol import Protocol
-from bc_lightning.evaluation.algorithm1 import Condition, PlayerAsImitator, SeedOverlapError, check_seeds, evaluate
+from bc_lightning.evaluation.algorithm1 import (
+    Condition,
+    PlayerAsImitator,
+    SeedOverlapError,
+    check_seeds,
+    evaluate,
+)
 
 COND = Condition(name="interpolatory", episodes=8, conditions=((0, 2), (20, 1)), seed=777, max_steps=300)
 

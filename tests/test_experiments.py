@@ -79,7 +79,8 @@ def test_table3_skips_and_lists_games_without_a_player(tmp_path, cache):  # noqa
 
     res = train(_cfg(tmp_path / "qbert", cache, "game=Qbert", "model=cnn", "skip_missing_player=true"))
     assert res["status"] == "skipped: no player" and "No embedded player for Qbert" in res["reason"]
-    with pytest.raises(Exception):
+    # Without the switch the missing player is an error, never a silent substitute.
+    with pytest.raises(Exception, match="No embedded player for Qbert"):
         train(_cfg(tmp_path / "qbert2", cache, "game=Qbert", "model=cnn"))
     md, _ = write_report(tmp_path)
     assert "Not run, no player available (nothing was substituted): Qbert" in md.read_text()

@@ -20,7 +20,15 @@ from torch import nn
 from torch.utils.data import DataLoader, TensorDataset
 
 from bc_lightning import conf_dir
-from bc_lightning.models import MODELS, CNNImitator, CombinedVAE, SeparateVAE, StageCheckpoint, get_model_class, load_imitator
+from bc_lightning.models import (
+    MODELS,
+    CNNImitator,
+    CombinedVAE,
+    SeparateVAE,
+    StageCheckpoint,
+    get_model_class,
+    load_imitator,
+)
 from bc_lightning.models.base import ADAM_EPS, CosineToZero, make_recon_grid
 from bc_lightning.models.blocks import (
     Decoder,
@@ -31,7 +39,13 @@ from bc_lightning.models.blocks import (
     SamePadConv2d,
     kernel_l2,
 )
-from bc_lightning.models.losses import combined_loss, kl_divergence, prediction_loss, recon_bce, recon_bce_per_sample
+from bc_lightning.models.losses import (
+    combined_loss,
+    kl_divergence,
+    prediction_loss,
+    recon_bce,
+    recon_bce_per_sample,
+)
 
 N_ACTIONS = 4  # Breakout
 GAME = "Breakout"

@@ -17,7 +17,11 @@ import pytest
 import torch
 
 from bc_lightning.models import CombinedVAE
-from bc_lightning.models.keras_import import PaperWeightsError, load_paper_weights, npz_key
+from bc_lightning.models.keras_import import (
+    PaperWeightsError,
+    load_paper_weights,
+    npz_key,
+)
 from bc_lightning.models.losses import recon_bce_per_sample
 
 WEIGHTS = Path(__file__).resolve().parents[2] / "shared" / "paper" / "weights" / "Breakout_combined_vae.npz"

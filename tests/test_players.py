@@ -10,9 +10,15 @@ from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
 from bc_lightning.envs import make_sb3_vec_env
-from bc_lightning.players import PlayerLoadError, RandomPlayer, load_embedded, load_file, load_hub
-from bc_lightning.players.score import score_player
+from bc_lightning.players import (
+    PlayerLoadError,
+    RandomPlayer,
+    load_embedded,
+    load_file,
+    load_hub,
+)
 from bc_lightning.players.sb3 import EMBEDDED_DIR, embedded_games, hub_repo
+from bc_lightning.players.score import score_player
 
 
 @pytest.mark.parametrize("game", embedded_games())
@@ -52,8 +58,8 @@ def _save(algo_cls, path, **kw):
 
 @pytest.mark.parametrize("algo", ["DQN", "A2C", "PPO", "QRDQN"])
 def test_file_player_any_sb3_algorithm(tmp_path, algo):
-    import stable_baselines3 as sb3
     import sb3_contrib
+    import stable_baselines3 as sb3
 
     cls = getattr(sb3, algo, None) or getattr(sb3_contrib, algo)
     kw = {"buffer_size": 100} if algo in ("DQN", "QRDQN") else {}

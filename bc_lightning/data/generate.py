@@ -22,9 +22,8 @@ from bc_lightning.data.store import (
     write_trajectory,
 )
 from bc_lightning.envs import make_vec_env
-from bc_lightning.games import check_game
+from bc_lightning.games import check_game, n_actions
 from bc_lightning.players.base import Player, check_player_fits
-from bc_lightning.games import n_actions
 from bc_lightning.rollout import rollout
 
 log = logging.getLogger(__name__)

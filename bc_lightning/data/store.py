@@ -111,7 +111,7 @@ def check_trajectory_files(root: Path, rec: dict, *, full: bool) -> None:
             raise DatasetError(f"{p} is missing although {root / 'manifest.json'} lists it. Regenerate the dataset.")
     try:
         offset, shape = _npy_data_offset(frames_p)
-    except Exception as e:  # noqa: BLE001
+    except Exception as e:
         raise DatasetError(f"{frames_p} is not a valid frames file: {e}") from e
     want = offset + (rec["length"] + 3) * FRAME_BYTES
     if shape != (rec["length"] + 3, 84, 84) or frames_p.stat().st_size != want:

@@ -1,7 +1,18 @@
 """Players: the one Player interface and the three sources (file, hub, embedded)."""
 
-from bc_lightning.players.base import Player, PlayerLoadError, RandomPlayer, check_player_fits
-from bc_lightning.players.sb3 import SB3Player, embedded_games, load_embedded, load_file, load_hub
+from bc_lightning.players.base import (
+    Player,
+    PlayerLoadError,
+    RandomPlayer,
+    check_player_fits,
+)
+from bc_lightning.players.sb3 import (
+    SB3Player,
+    embedded_games,
+    load_embedded,
+    load_file,
+    load_hub,
+)
 
 __all__ = [
     "Player",

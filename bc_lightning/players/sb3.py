@@ -64,7 +64,7 @@ class SB3Player:
             raise PlayerLoadError(
                 f"Player file {path} needs module {e.name!r}; for QR-DQN agents `pip install sb3-contrib`."
             ) from e
-        except Exception as e:  # noqa: BLE001 - any unpickling failure means an unusable file
+        except Exception as e:
             raise PlayerLoadError(f"Player file {path} could not be read as an SB3 model: {e}") from e
 
         obs_space = data["observation_space"]
@@ -92,7 +92,7 @@ class SB3Player:
         try:
             self.policy = policy_class(obs_space, act_space, lr_schedule=lambda _: 0.0, **kwargs)
             self.policy.load_state_dict(params["policy"])
-        except Exception as e:  # noqa: BLE001
+        except Exception as e:
             raise PlayerLoadError(f"Player file {path}: policy weights do not fit {policy_class.__name__}: {e}") from e
         self.policy.to(device)
         self.policy.set_training_mode(False)
@@ -154,6 +154,6 @@ def load_hub(game: str, cache_dir: str | None = None, device: str = "cpu") -> SB
             raise PlayerLoadError(f"{hint}. HF_HUB_OFFLINE is set and the file is not cached.") from None
         try:
             local = hf_hub_download(repo_id, filename, cache_dir=cache_dir, etag_timeout=5)
-        except Exception as e:  # noqa: BLE001
+        except Exception as e:
             raise PlayerLoadError(f"{hint}. Cause: {type(e).__name__}: {e}") from e
     return SB3Player(local, game, device=device, name=f"hub-{repo_id}")
