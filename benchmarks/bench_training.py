@@ -74,7 +74,7 @@ def lightning_loop(model, dm, steps: int, warmup: int, precision: str) -> float:
     return steps * 32 / clock.s
 
 
-def app_loop(model, dm, steps: int, warmup: int, precision: str, out: str) -> float:
+def app_loop(model, dm, steps: int, warmup: int, precision: str, out: str, extra: tuple[str, ...] = ()) -> float:
     """The Trainer, callbacks and logger that the train command instantiates from conf/."""
     from hydra import compose, initialize_config_dir
     from hydra.utils import instantiate
@@ -83,7 +83,7 @@ def app_loop(model, dm, steps: int, warmup: int, precision: str, out: str) -> fl
 
     with initialize_config_dir(str(conf_dir()), version_base="1.3"):
         cfg = compose("train", overrides=[f"paths.output_dir={out}", "callbacks.algorithm1=null",
-                                          f"trainer.precision={precision}", "trainer.accelerator=cpu"])
+                                          f"trainer.precision={precision}", "trainer.accelerator=cpu", *extra])
     clock = _Clock(warmup)
     callbacks = [instantiate(c) for c in cfg.callbacks.values() if c is not None and "_target_" in c]
     trainer = instantiate(cfg.trainer, callbacks=[*callbacks, clock], logger=instantiate(cfg.logger),
@@ -96,6 +96,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=60)
     ap.add_argument("--models", default="cnn,combined")
+    ap.add_argument("--app-overrides", default="", help="comma-separated Hydra overrides for the app loop (A/B)")
     ap.add_argument("--precision", default="32-true", help="32-true or bf16-mixed (autocast, as the GPU config)")
     a = ap.parse_args()
     torch.set_num_threads(int(os.environ.get("BENCH_THREADS", "2")))
@@ -115,7 +116,8 @@ def main() -> None:
             torch.manual_seed(0)
             lt = lightning_loop(MODELS[name](n_actions=4, game="Breakout"), dm, a.steps, 5, a.precision)
             torch.manual_seed(0)
-            app = app_loop(MODELS[name](n_actions=4, game="Breakout"), dm, a.steps, 5, a.precision, tmp)
+            extra = tuple(x for x in a.app_overrides.split(",") if x)
+            app = app_loop(MODELS[name](n_actions=4, game="Breakout"), dm, a.steps, 5, a.precision, tmp, extra)
             print(f"{name:9s} {a.precision}: plain PyTorch {p:6.0f} samples/s | Lightning {lt:6.0f} "
                   f"({lt / p:.3f}x plain) | app {app:6.0f} ({app / p:.3f}x plain)")
 
