@@ -96,6 +96,19 @@ def _find_wrapper(env: gym.Env, cls: type) -> gym.Wrapper | None:
     return None
 
 
+def check_sticky_p(sticky_p: float) -> None:
+    """Refuse a sticky-action probability outside [0, 1]."""
+    if not 0.0 <= sticky_p <= 1.0:
+        raise ValueError(f"sticky_p must be in [0, 1], got {sticky_p}")
+
+
+def check_actions(game: str, n: int, selected: np.ndarray, active: np.ndarray) -> None:
+    """Refuse selected actions outside [0, n) in active slots, before any emulator sees them."""
+    bad = (selected < 0) | (selected >= n)
+    if np.any(bad & active):
+        raise ValueError(f"player returned action(s) {np.unique(selected[bad]).tolist()} outside {game}'s {n} actions")
+
+
 @dataclass
 class StepResult:
     """What one lockstep step returns, for the slots that were active. All arrays have shape (n_envs,).
@@ -144,8 +157,7 @@ class AtariVecEnv:
     ) -> None:
         """``obs_out``: an optional (n_envs, 4, 84, 84) uint8 buffer to hold :attr:`obs` (shared
         memory, when a worker process plays these slots for :class:`ParallelAtariVecEnv`)."""
-        if not 0.0 <= sticky_p <= 1.0:
-            raise ValueError(f"sticky_p must be in [0, 1], got {sticky_p}")
+        check_sticky_p(sticky_p)
         self.game = game
         self.n_envs = n_envs
         self.n_actions = n_actions(game)
@@ -212,18 +224,10 @@ class AtariVecEnv:
     def wait(self) -> None:
         """No-op here; :class:`~bc_lightning.envs_workers.ParallelAtariVecEnv` waits for its workers."""
 
-    def check_actions(self, selected: np.ndarray) -> None:
-        bad = (selected < 0) | (selected >= self.n_actions)
-        if np.any(bad & self.active):
-            raise ValueError(
-                f"player returned action(s) {np.unique(selected[bad]).tolist()} outside "
-                f"{self.game}'s {self.n_actions} actions"
-            )
-
     def step(self, selected: np.ndarray) -> StepResult:
         """Step every active slot with its selected action, shape (n_envs,) int. Inactive slots are ignored."""
         selected = np.asarray(selected, dtype=np.int64)
-        self.check_actions(selected)
+        check_actions(self.game, self.n_actions, selected, self.active)
         n = self.n_envs
         res = StepResult(
             taken=np.full(n, -1, np.int64),

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bc_lightning.envs import FRAME_SHAPE, STACK, AtariVecEnv, StepResult
+from bc_lightning.envs import FRAME_SHAPE, STACK, AtariVecEnv, StepResult, check_actions, check_sticky_p
 from bc_lightning.games import n_actions
 
 log = logging.getLogger(__name__)
@@ -86,8 +86,7 @@ class ParallelAtariVecEnv:
         terminal_on_life_loss: bool = True,
         max_steps: int = 27_000,
     ) -> None:
-        if not 0.0 <= sticky_p <= 1.0:
-            raise ValueError(f"sticky_p must be in [0, 1], got {sticky_p}")
+        check_sticky_p(sticky_p)
         self.game = game
         self.n_envs = n_envs
         self.n_actions = n_actions(game)
@@ -165,18 +164,11 @@ class ParallelAtariVecEnv:
         """Block until every started trajectory is ready, so that :attr:`obs` is current."""
         self._sync()
 
-    def check_actions(self, selected: np.ndarray) -> None:
-        bad = (selected < 0) | (selected >= self.n_actions)
-        if np.any(bad & self.active):
-            raise ValueError(
-                f"player returned action(s) {np.unique(selected[bad]).tolist()} outside "
-                f"{self.game}'s {self.n_actions} actions"
-            )
-
     def step(self, selected: np.ndarray) -> StepResult:
         """Step every active slot with its selected action, shape (n_envs,) int."""
         selected = np.asarray(selected, dtype=np.int64)
-        self.check_actions(selected)
+        # Checked here, so that a bad action fails in the caller's process with a plain error.
+        check_actions(self.game, self.n_actions, selected, self.active)
         self._sync()
         for w, (lo, hi) in enumerate(self._blocks):
             self._send(w, ("step", selected[lo:hi]))

@@ -65,7 +65,8 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
     per: dict[str, dict] = {n: {} for n in imitators}
     for cname in cfg.conditions:
         cond = Condition.from_config(cfg.eval[cname])
-        res = evaluate(player, imitators, game, cond, n_envs=cfg.n_envs, workers=cfg.workers, training_seeds=seeds, force=cfg.force)
+        res = evaluate(player, imitators, game, cond, n_envs=cfg.n_envs, workers=cfg.workers,
+                       training_seeds=seeds, force=cfg.force)
         for n, r in res.items():
             per[n][cname] = r
             confusion_figure(r["confusion"], labels, f"{n} {cname}").savefig(out_dir / f"confusion_{n}_{cname}.png")

@@ -101,11 +101,13 @@ def test_unknown_game_lists_the_eight():
         make_env("breakout")
 
 
-def test_out_of_range_action_refused():
-    env = AtariVecEnv("Breakout", 1)
+@pytest.mark.parametrize("workers", [0, 1])
+def test_out_of_range_action_refused(workers):
+    env = make_vec_env("Breakout", 1, workers=workers)
     env.begin(0, 0)
     with pytest.raises(ValueError, match="outside Breakout's 4 actions"):
         env.step(np.array([4]))
+    env.close()
 
 
 @pytest.mark.parametrize("game", sorted(__import__("bc_lightning.envs", fromlist=["x"]).FAST_RESEED_GAMES))
