@@ -14,6 +14,7 @@ import hydra
 from omegaconf import DictConfig
 
 from bc_lightning import conf_dir
+from bc_lightning.paper import protocol_deviations
 
 log = logging.getLogger(__name__)
 
@@ -74,6 +75,7 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
     results = {
         "game": game,
         "player": {"name": player.name, "identity": player.identity},
+        "label": "; ".join(protocol_deviations(cfg, training=False)) or None,
         "imitators": {
             n: {"model": str(imitators[n].hparams.get("model_name")), "checkpoint": paths[n],
                 **{c: summary_row(r) for c, r in per[n].items()}}

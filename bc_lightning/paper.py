@@ -25,3 +25,50 @@ TABLE1: dict[str, tuple[int, int]] = {
     "Seaquest": (134_142, 35_456),
     "SpaceInvaders": (95_489, 20_448),
 }
+
+#: The paper's protocol (SPEC sections 1, 3-5), what :func:`protocol_deviations` compares against.
+PROTOCOL = {
+    "trajectories": 300,
+    "conditions": [[0, 4], [75, 1], [100, 1]],
+    "sticky_p": 0.25,
+    "terminal_on_life_loss": True,
+    "val_fraction": 0.2,
+    "epochs": 20,
+    "interpolatory_episodes": 300,
+    "extrapolatory_episodes": 300,
+}
+
+
+def protocol_deviations(cfg, *, training: bool = True, evaluation: bool = True) -> list[str]:
+    """Every way ``cfg`` departs from the paper's protocol, as short human-readable phrases.
+
+    ``cfg`` is a composed train or evaluate config (``data``, ``eval`` and, for training,
+    ``epochs``). An empty list means the full protocol. Written into ``results.json`` as
+    ``label`` so a reduced run can never pass for a full one in Table III.
+    """
+    out: list[str] = []
+    data = cfg.get("data") or {}
+    proto = data.get("protocol") or {}
+    p = PROTOCOL
+
+    def differs(name: str, ours, paper, fmt=str) -> None:
+        if ours is not None and ours != paper:
+            out.append(f"{name} {fmt(ours)} (paper {fmt(paper)})")
+
+    differs("trajectories", proto.get("trajectories"), p["trajectories"])
+    conds = proto.get("conditions")
+    differs("start mix", [list(c) for c in conds] if conds is not None else None, p["conditions"])
+    differs("sticky p", proto.get("sticky_p"), p["sticky_p"])
+    differs("terminal on life loss", proto.get("terminal_on_life_loss"), p["terminal_on_life_loss"])
+    if proto.get("max_steps") is not None and int(proto["max_steps"]) < 27000:
+        out.append(f"trajectories capped at {proto['max_steps']} steps")
+    differs("validation fraction", (data.get("split") or {}).get("val_fraction"), p["val_fraction"])
+    if data.get("train_trajectories") is not None:
+        out.append(f"{data['train_trajectories']} training trajectories (paper: all of the 80% split)")
+    if training:
+        differs("epochs", cfg.get("epochs"), p["epochs"])
+    if evaluation:
+        for c in ("interpolatory", "extrapolatory"):
+            ev = (cfg.get("eval") or {}).get(c) or {}
+            differs(f"{c} episodes", ev.get("episodes"), p[f"{c}_episodes"])
+    return out

@@ -48,7 +48,11 @@ def collect(root: Path) -> list[dict]:
             if "val_acc_best" in v and v["val_acc_best"] is not None:
                 row["val_acc_best"] = 100 * v["val_acc_best"]
             key = (row["game"], model)
-            rows[key] = {**rows.get(key, {}), **{k: x for k, x in row.items() if x is not None}}
+            prev = rows.get(key, {})
+            # Training and evaluation each name their own departures from the paper; keep both.
+            parts = [x for lab in (prev.get("label"), row["label"]) if lab for x in lab.split("; ")]
+            row["label"] = "; ".join(dict.fromkeys(parts))
+            rows[key] = {**prev, **{k: x for k, x in row.items() if x is not None}}
     return sorted(rows.values(), key=lambda r: (r["game"], list(MODELS).index(r["model"]) if r["model"] in MODELS else 9))
 
 
@@ -69,7 +73,7 @@ def markdown(rows: list[dict]) -> str:
         out.append(
             f"| {r['game']} | {r['model']} | {_cell(r, 'interpolatory')} | {paper[0] if paper else '—'} | "
             f"{_cell(r, 'extrapolatory')} | {paper[1] if paper else '—'} | {ours_n} | "
-            f"{f'{t1[0]:,} / {t1[1]:,}' if t1 else '—'} | {r.get('player', '')}{' ' + r['label'] if r.get('label') else ''} |"
+            f"{f'{t1[0]:,} / {t1[1]:,}' if t1 else '—'} | {r.get('player', '')}{' (reduced: ' + r['label'] + ')' if r.get('label') else ''} |"
         )
     if skipped:
         out += ["", f"Not run, no player available (nothing was substituted): {', '.join(skipped)}."]

@@ -16,6 +16,7 @@ import hydra
 from omegaconf import DictConfig, OmegaConf
 
 from bc_lightning import conf_dir
+from bc_lightning.paper import protocol_deviations
 
 log = logging.getLogger(__name__)
 
@@ -134,6 +135,7 @@ def train(cfg: DictConfig) -> dict:
             "last": ckpt_cb.last_model_path if ckpt_cb else None,
         },
         "seed": int(cfg.seed),
+        "label": _label(cfg),
         "metrics": metrics,
     }
     # Algorithm-1 evaluation callbacks leave their results on the trainer.
@@ -148,6 +150,13 @@ def train(cfg: DictConfig) -> dict:
         (out_dir / "results.json").write_text(json.dumps(results, indent=2))
         log.info("wrote %s", out_dir / "results.json")
     return results
+
+
+def _label(cfg: DictConfig) -> str | None:
+    """How this run departs from the paper's protocol (``None``: it does not)."""
+    callbacks = cfg.get("callbacks") or {}
+    evaluates = any(c is not None and "Algorithm1" in str(c.get("_target_", "")) for c in callbacks.values())
+    return "; ".join(protocol_deviations(cfg, evaluation=evaluates)) or None
 
 
 def _flat(d: dict, prefix: str = "") -> dict:

@@ -73,6 +73,22 @@ def test_synthesize_refuses_a_cnn_checkpoint(tmp_path):
         synthesize(cfg)
 
 
+def test_protocol_deviations_are_empty_only_for_the_paper_protocol():
+    from hydra import compose, initialize_config_dir
+
+    from bc_lightning import conf_dir
+    from bc_lightning.paper import protocol_deviations
+
+    with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+        assert protocol_deviations(compose("train", overrides=["game=Pong", "model=separate"])) == []
+        reduced = compose("train", overrides=["game=Pong", "data.protocol.trajectories=30", "epochs=10",
+                                              "data.protocol.max_steps=5000", "eval.extrapolatory.episodes=60"])
+    assert protocol_deviations(reduced) == [
+        "trajectories 30 (paper 300)", "trajectories capped at 5000 steps", "epochs 10 (paper 20)",
+        "extrapolatory episodes 60 (paper 300)"]
+    assert protocol_deviations(reduced, evaluation=False)[-1] == "epochs 10 (paper 20)"
+
+
 def test_table3_skips_and_lists_games_without_a_player(tmp_path, cache):  # noqa: F811
     from bc_lightning.report import write_report
     from bc_lightning.train import train

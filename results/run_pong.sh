@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# Table III, Pong row, REDUCED protocol, on a 2-core CPU.
+#
+# The paper's Pong protocol (300 full games, ~730k stacks, 20 epochs, 300 + 300 evaluation
+# episodes of full games) is several CPU-days here, so this run keeps the start mix, sticky
+# actions, split, models and hyperparameters, and shrinks only the sizes set below. Every run's
+# results.json carries a `label` that lists each departure from the paper (bc_lightning.paper.
+# protocol_deviations), and the report prints it in the row, so the row cannot pass for a full one.
+# On a GPU machine run the full protocol instead: drop the TRAJ/EPOCHS/EPISODES overrides.
+#
+# Every step resumes: re-run this script after a kill.
+set -euo pipefail
+out=${OUT:-outputs/table3_pong}
+TRAJ=${TRAJ:-30}          # paper: 300 (same 4:1:1 start mix: 20/5/5)
+EPOCHS=${EPOCHS:-20}      # paper: 20
+EPISODES=${EPISODES:-30}  # paper: 300 per condition
+data="game=Pong data.protocol.trajectories=$TRAJ"
+common="$data epochs=$EPOCHS trainer.precision=bf16-mixed torch_threads=1 callbacks.progress_bar=null ckpt_path=last callbacks.algorithm1=null"
+python -m bc_lightning.generate $data
+train() {  # model, extra overrides...
+  local m=$1; shift
+  python -m bc_lightning.train model=$m $common hydra.run.dir=$out/$m "$@"
+}
+( train combined && train cnn ) &
+lane=$!
+train separate
+wait $lane
+python -m bc_lightning.evaluate $data \
+  eval.interpolatory.episodes=$EPISODES eval.extrapolatory.episodes=$EPISODES \
+  checkpoints=[$out/combined/checkpoints/last.ckpt,$out/cnn/checkpoints/last.ckpt,$out/separate/checkpoints/last.ckpt] \
+  hydra.run.dir=$out/evaluate
+python -m bc_lightning.report $out
