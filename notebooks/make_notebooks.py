@@ -115,7 +115,8 @@ if ours:
     ax.bar(x + 0.2, [TABLE3.get(r["game"], {}).get(r["model"], (np.nan,))[0] for r in ours], 0.4, label="paper")
     ax.set_xticks(x, [f"{r['game']}\\n{r['model']}" for r in ours]); ax.set_ylabel("interpolatory accuracy (%)"); ax.legend(); plt.show()'''),
         ("code", '''import csv
-fig3 = Path(os.environ.get("BC_FIG3", res_dir / "fig3.csv"))
+found = sorted(res_dir.rglob("fig3.csv"))
+fig3 = Path(os.environ.get("BC_FIG3", found[0] if found else res_dir / "fig3.csv"))
 if fig3.is_file():
     pts = list(csv.DictReader(open(fig3)))
     xs = [int(p["train_trajectories"]) for p in pts]; ys = [float(p["val_acc_final"]) for p in pts]
