@@ -124,3 +124,35 @@ def test_hub_player_from_local_cache_in_hub_layout(tmp_path, monkeypatch):
                             "cache_dir": str(tmp_path / "hub")})
     player = instantiate(cfg)
     assert player.n_actions == 4 and player.algo == "dqn"
+
+
+def test_player_command_trains_resumes_and_reproduces_its_card(tmp_path):
+    """`python -m bc_lightning.player` on a tiny budget: zip without optimizer, card, resume, re-score."""
+    import json
+    import zipfile
+
+    from hydra import compose, initialize_config_dir
+
+    from bc_lightning import conf_dir
+    from bc_lightning.players.train import train_player
+
+    def cfg(*extra):
+        with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+            return compose("train_player", overrides=[
+                "game=Breakout", f"out_dir={tmp_path}", "checkpoint_every=64", "ppo.n_envs=2", "ppo.n_steps=32",
+                "ppo.batch_size=32", "ppo.n_epochs=1", "eval_episodes=2", "torch_threads=1", *extra])
+
+    card = train_player(cfg("steps=128"))
+    assert card["steps"] == 128 and card["game"] == "Breakout"
+    assert sorted(p.name for p in (tmp_path / "checkpoints").iterdir()) == ["ppo_128_steps.zip", "ppo_64_steps.zip"]
+    with zipfile.ZipFile(tmp_path / "Breakout.zip") as z:
+        assert "policy.optimizer.pth" not in z.namelist() and "policy.pth" in z.namelist()
+    assert json.loads((tmp_path / "Breakout.json").read_text())["score_mean"] == card["score_mean"]
+
+    # A second invocation resumes from the latest checkpoint and records both segments.
+    card = train_player(cfg("steps=192"))
+    assert card["steps"] == 192
+    assert [(h["event"], h["steps"]) for h in card["history"]] == [("start", 0), ("end", 128), ("start", 128), ("end", 192)]
+
+    again = train_player(cfg("evaluate_only=true"))
+    assert again["scores"] == card["scores"] and again["random_score_mean"] == card["random_score_mean"]

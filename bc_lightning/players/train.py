@@ -66,6 +66,15 @@ def strip_optimizer(src: Path, dst: Path) -> None:
                 zout.writestr(item, zin.read(item.filename))
 
 
+def _command() -> str:
+    return " ".join(shlex.quote(a) for a in ["python", "-m", "bc_lightning.player", *sys.argv[1:]])
+
+
+def _append_jsonl(path: Path, record: dict) -> None:
+    with open(path, "a") as f:
+        f.write(json.dumps(record) + "\n")
+
+
 def _latest_checkpoint(ckpt_dir: Path) -> Path | None:
     ckpts = sorted(ckpt_dir.glob("ppo_*_steps.zip"), key=lambda p: int(p.stem.split("_")[1]))
     return ckpts[-1] if ckpts else None
@@ -141,6 +150,12 @@ def train_player(cfg) -> dict:
         def _on_rollout_end(self) -> None:
             wall_file.write_text(str(prior_wall + time.time() - t0))
 
+    # Each invocation (first run or resume) is one training segment; the card lists them all, so
+    # a player trained over several sessions says exactly how it was made.
+    history_file = out / "history.jsonl"
+    # A killed segment leaves its "start" line without an "end" line; its steps are in the checkpoints.
+    _append_jsonl(history_file, {"event": "start", "command": _command(), "steps": int(model.num_timesteps),
+                                 "time": time.strftime("%Y-%m-%d %H:%M:%S")})
     remaining = int(cfg.steps) - model.num_timesteps
     if remaining > 0:
         model.learn(
@@ -154,6 +169,8 @@ def train_player(cfg) -> dict:
         )
     wall = prior_wall + time.time() - t0
     venv.close()
+    _append_jsonl(history_file, {"event": "end", "steps": int(model.num_timesteps),
+                                 "time": time.strftime("%Y-%m-%d %H:%M:%S"), "wall_time_s": round(time.time() - t0, 1)})
     full = out / f"{game}_with_optimizer.zip"
     model.save(full)
     strip_optimizer(full, final_zip)
@@ -165,7 +182,8 @@ def train_player(cfg) -> dict:
         "steps": int(model.num_timesteps),
         "wall_time_s": round(wall, 1),
         "seed": int(cfg.seed),
-        "command": " ".join(shlex.quote(a) for a in [sys.executable.split("/")[-1], "-m", "bc_lightning.player", *sys.argv[1:]]),
+        "command": _command(),
+        "history": [json.loads(line) for line in history_file.read_text().splitlines() if line.strip()],
         "torch": torch.__version__,
         "file": final_zip.name,
         "file_bytes": final_zip.stat().st_size,
