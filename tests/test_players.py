@@ -43,9 +43,8 @@ def test_default_player_config_is_embedded():
     assert cfg.player._target_.endswith("load_embedded")
     player = instantiate(cfg.player)
     assert player.n_actions == 4
-    if "Pong" not in embedded_games():
-        with pytest.raises(Exception, match="No embedded player for Pong; embedded players exist for Breakout"):
-            instantiate(pong.player)
+    assert set(embedded_games()) >= {"Breakout", "Pong"}
+    assert instantiate(pong.player).n_actions == 6
 
 
 def _save(algo_cls, path, **kw):
