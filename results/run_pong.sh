@@ -11,9 +11,9 @@
 # Every step resumes: re-run this script after a kill.
 set -euo pipefail
 out=${OUT:-outputs/table3_pong}
-TRAJ=${TRAJ:-30}          # paper: 300 (same 4:1:1 start mix: 20/5/5)
-EPOCHS=${EPOCHS:-20}      # paper: 20
-EPISODES=${EPISODES:-30}  # paper: 300 per condition
+TRAJ=${TRAJ:-18}          # paper: 300 (same 4:1:1 start mix: 12/3/3, split 14 train / 4 val)
+EPOCHS=${EPOCHS:-10}      # paper: 20
+EPISODES=${EPISODES:-12}  # paper: 300 per condition (interpolatory 8/2/2)
 data="game=Pong data.protocol.trajectories=$TRAJ"
 common="$data epochs=$EPOCHS trainer.precision=bf16-mixed torch_threads=1 callbacks.progress_bar=null ckpt_path=last callbacks.algorithm1=null"
 python -m bc_lightning.generate $data
