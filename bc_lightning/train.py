@@ -116,7 +116,9 @@ def train(cfg: DictConfig) -> dict:
     trainer.fit(model, datamodule=dm, ckpt_path=_resolve_ckpt(cfg.get("ckpt_path"), out_dir))
 
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items() if v.numel() == 1}
-    ckpt_cb = next((c for c in callbacks if isinstance(c, L.pytorch.callbacks.ModelCheckpoint)), None)
+    ckpts = [c for c in callbacks if isinstance(c, L.pytorch.callbacks.ModelCheckpoint)]
+    ckpt_cb = next((c for c in ckpts if c.monitor), None)      # best by val/acc
+    last_cb = next((c for c in ckpts if not c.monitor), None)  # end of the latest epoch
     best = float(ckpt_cb.best_model_score) if ckpt_cb is not None and ckpt_cb.best_model_score is not None else None
     results = {
         "game": game,
@@ -132,7 +134,7 @@ def train(cfg: DictConfig) -> dict:
         "generation": {k: data_info[k] for k in ("generated", "generated_steps", "wall_time_s")},
         "checkpoints": {
             "best": ckpt_cb.best_model_path if ckpt_cb else None,
-            "last": ckpt_cb.last_model_path if ckpt_cb else None,
+            "last": (last_cb.best_model_path if last_cb else None) or (ckpt_cb.last_model_path if ckpt_cb else None),
         },
         "seed": int(cfg.seed),
         "label": _label(cfg),

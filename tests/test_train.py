@@ -124,6 +124,13 @@ def test_killed_run_resumes_with_ckpt_path_last(tmp_path, cache):
     subprocess.run(cmd + ["ckpt_path=last"], check=True, capture_output=True)
     res = json.loads((tmp_path / "results.json").read_text())
     assert res["epochs_trained"] == 3 and res["global_steps"] == 3 * 8
+    # last.ckpt is the end of training (not the best epoch), overwritten in place by the resumed run.
+    import torch
+
+    ckpt = torch.load(last, map_location="cpu", weights_only=False)
+    assert (ckpt["epoch"], ckpt["global_step"]) == (2, 3 * 8)
+    assert res["checkpoints"]["last"] == str(last)
+    assert not list(last.parent.glob("last-v*.ckpt"))
 
 
 def test_ddp_two_cpu_ranks_train_disjoint_shards(tmp_path, cache):

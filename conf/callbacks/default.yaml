@@ -1,12 +1,20 @@
-model_checkpoint:
+model_checkpoint:   # the best epoch by validation accuracy: best-epochNN.ckpt
   _target_: lightning.pytorch.callbacks.ModelCheckpoint
   dirpath: ${paths.output_dir}/checkpoints
   filename: best-epoch{epoch:02d}
   monitor: val/acc
   mode: max
-  save_last: true
+  save_last: false   # Lightning's save_last only copies a top-k save, so last.ckpt would lag behind
   save_top_k: 1
   auto_insert_metric_name: false
+last_checkpoint:    # the end of every epoch, overwritten: last.ckpt is the final model; ckpt_path=last resumes it
+  _target_: lightning.pytorch.callbacks.ModelCheckpoint
+  dirpath: ${paths.output_dir}/checkpoints
+  filename: last
+  monitor: null
+  save_top_k: 1
+  every_n_epochs: 1
+  enable_version_counter: false   # a resumed run overwrites last.ckpt instead of writing last-v1.ckpt
 lr_monitor:
   _target_: lightning.pytorch.callbacks.LearningRateMonitor
   logging_interval: step
