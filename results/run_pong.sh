@@ -25,8 +25,11 @@ train() {  # model, extra overrides...
 lane=$!
 train separate
 wait $lane
+# Each imitator is evaluated from its best-validation-accuracy checkpoint, as its results.json names it
+# (WHICH=last: the end of training instead).
+ckpt() { python -c 'import json, sys; print(json.load(open(sys.argv[1]))["checkpoints"][sys.argv[2]])' "$out/$1/results.json" "${WHICH:-best}"; }
 python -m bc_lightning.evaluate $data \
   eval.interpolatory.episodes=$EPISODES eval.extrapolatory.episodes=$EPISODES \
-  checkpoints=[$out/combined/checkpoints/last.ckpt,$out/cnn/checkpoints/last.ckpt,$out/separate/checkpoints/last.ckpt] \
+  checkpoints=[$(ckpt combined),$(ckpt cnn),$(ckpt separate)] \
   hydra.run.dir=$out/evaluate
 python -m bc_lightning.report $out
