@@ -27,16 +27,38 @@ TABLE1: dict[str, tuple[int, int]] = {
 }
 
 #: The paper's protocol (SPEC sections 1, 3-5), what :func:`protocol_deviations` compares against.
+#: Kept apart from conf/'s defaults on purpose: a changed default must still show as a deviation.
 PROTOCOL = {
     "trajectories": 300,
     "conditions": [[0, 4], [75, 1], [100, 1]],
     "sticky_p": 0.25,
     "terminal_on_life_loss": True,
+    "max_steps": 27_000,
     "val_fraction": 0.2,
     "epochs": 20,
-    "interpolatory_episodes": 300,
-    "extrapolatory_episodes": 300,
+    "eval": {
+        "interpolatory": {"episodes": 300, "conditions": [[0, 4], [75, 1], [100, 1]]},
+        "extrapolatory": {"episodes": 300, "conditions": [[150, 1]]},
+    },
 }
+
+
+_NAMES = {"trajectories": "trajectories", "episodes": "episodes", "conditions": "start mix",
+          "sticky_p": "sticky p", "terminal_on_life_loss": "terminal on life loss"}
+
+
+def _protocol_differences(prefix: str, ours, paper: dict, unit: str) -> list[str]:
+    """Differences of one protocol block (the data's, or one evaluation condition's) from ``paper``."""
+    out = []
+    for key, want in paper.items():
+        value = ours.get(key)
+        if key == "conditions" and value is not None:
+            value = [list(c) for c in value]
+        if value is not None and value != want:
+            out.append(f"{prefix}{_NAMES[key]} {value} (paper {want})")
+    if ours.get("max_steps") is not None and int(ours["max_steps"]) < PROTOCOL["max_steps"]:
+        out.append(f"{prefix}capped at {ours['max_steps']} steps per {unit}")
+    return out
 
 
 def protocol_deviations(cfg, *, training: bool = True, evaluation: bool = True) -> list[str]:
@@ -46,29 +68,18 @@ def protocol_deviations(cfg, *, training: bool = True, evaluation: bool = True) 
     ``epochs``). An empty list means the full protocol. Written into ``results.json`` as
     ``label`` so a reduced run can never pass for a full one in Table III.
     """
-    out: list[str] = []
     data = cfg.get("data") or {}
-    proto = data.get("protocol") or {}
-    p = PROTOCOL
-
-    def differs(name: str, ours, paper, fmt=str) -> None:
-        if ours is not None and ours != paper:
-            out.append(f"{name} {fmt(ours)} (paper {fmt(paper)})")
-
-    differs("trajectories", proto.get("trajectories"), p["trajectories"])
-    conds = proto.get("conditions")
-    differs("start mix", [list(c) for c in conds] if conds is not None else None, p["conditions"])
-    differs("sticky p", proto.get("sticky_p"), p["sticky_p"])
-    differs("terminal on life loss", proto.get("terminal_on_life_loss"), p["terminal_on_life_loss"])
-    if proto.get("max_steps") is not None and int(proto["max_steps"]) < 27000:
-        out.append(f"trajectories capped at {proto['max_steps']} steps")
-    differs("validation fraction", (data.get("split") or {}).get("val_fraction"), p["val_fraction"])
+    shared = {k: PROTOCOL[k] for k in ("sticky_p", "terminal_on_life_loss")}
+    out = _protocol_differences("", data.get("protocol") or {},
+                                {k: PROTOCOL[k] for k in ("trajectories", "conditions")} | shared, "trajectory")
+    val_fraction = (data.get("split") or {}).get("val_fraction")
+    if val_fraction is not None and val_fraction != PROTOCOL["val_fraction"]:
+        out.append(f"validation fraction {val_fraction} (paper {PROTOCOL['val_fraction']})")
     if data.get("train_trajectories") is not None:
         out.append(f"{data['train_trajectories']} training trajectories (paper: all of the 80% split)")
-    if training:
-        differs("epochs", cfg.get("epochs"), p["epochs"])
+    if training and cfg.get("epochs") is not None and cfg.get("epochs") != PROTOCOL["epochs"]:
+        out.append(f"epochs {cfg.get('epochs')} (paper {PROTOCOL['epochs']})")
     if evaluation:
-        for c in ("interpolatory", "extrapolatory"):
-            ev = (cfg.get("eval") or {}).get(c) or {}
-            differs(f"{c} episodes", ev.get("episodes"), p[f"{c}_episodes"])
+        for c, paper in PROTOCOL["eval"].items():
+            out += _protocol_differences(f"{c} ", (cfg.get("eval") or {}).get(c) or {}, paper | shared, "episode")
     return out

@@ -124,5 +124,6 @@ def test_evaluate_command_refuses_wrong_checkpoint_then_runs(tmp_path, breakout_
     text = md.read_text()
     assert "| Breakout | combined |" in text and "85.8" in text and "| Breakout | cnn |" in text
     # A reduced evaluation can never pass for the paper's: the row names what was reduced.
-    assert "(reduced: interpolatory episodes 3 (paper 300); extrapolatory episodes 2 (paper 300))" in text
+    assert ("(reduced: interpolatory episodes 3 (paper 300); extrapolatory episodes 2 (paper 300); "
+            "extrapolatory capped at 200 steps per episode)") in text
     assert json.loads((tmp_path / "results.json").read_text())["game"] == "Breakout"

@@ -82,10 +82,12 @@ def test_protocol_deviations_are_empty_only_for_the_paper_protocol():
     with initialize_config_dir(str(conf_dir()), version_base="1.3"):
         assert protocol_deviations(compose("train", overrides=["game=Pong", "model=separate"])) == []
         reduced = compose("train", overrides=["game=Pong", "data.protocol.trajectories=30", "epochs=10",
-                                              "data.protocol.max_steps=5000", "eval.extrapolatory.episodes=60"])
+                                              "data.protocol.max_steps=5000", "eval.extrapolatory.episodes=60",
+                                              "eval.interpolatory.sticky_p=0.0", "eval.extrapolatory.conditions=[[30,1]]"])
     assert protocol_deviations(reduced) == [
-        "trajectories 30 (paper 300)", "trajectories capped at 5000 steps", "epochs 10 (paper 20)",
-        "extrapolatory episodes 60 (paper 300)"]
+        "trajectories 30 (paper 300)", "capped at 5000 steps per trajectory", "epochs 10 (paper 20)",
+        "interpolatory sticky p 0.0 (paper 0.25)", "extrapolatory episodes 60 (paper 300)",
+        "extrapolatory start mix [[30, 1]] (paper [[150, 1]])"]
     assert protocol_deviations(reduced, evaluation=False)[-1] == "epochs 10 (paper 20)"
 
 
