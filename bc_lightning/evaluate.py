@@ -14,6 +14,7 @@ import hydra
 from omegaconf import DictConfig
 
 from bc_lightning import conf_dir
+from bc_lightning.cli_errors import exit_on_user_error
 from bc_lightning.paper import protocol_deviations
 
 log = logging.getLogger(__name__)
@@ -46,6 +47,7 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
     from bc_lightning.evaluation.callback import action_labels
     from bc_lightning.games import check_game, n_actions
     from bc_lightning.models import load_imitator
+    from bc_lightning.players import player_record
 
     game = check_game(cfg.game.name)
     if not cfg.checkpoints:
@@ -74,7 +76,7 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
     write_per_episode_csv(out_dir / "eval_per_episode.csv", per)
     results = {
         "game": game,
-        "player": {"name": player.name, "identity": player.identity},
+        "player": player_record(player),
         "label": "; ".join(protocol_deviations(cfg, training=False)) or None,
         "imitators": {
             n: {"model": str(imitators[n].hparams.get("model_name")), "checkpoint": paths[n],
@@ -100,6 +102,7 @@ def format_table(results: dict) -> str:
 
 
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="evaluate")
+@exit_on_user_error
 def main(cfg: DictConfig) -> None:
     results = evaluate_checkpoints(cfg)
     print(format_table(results))

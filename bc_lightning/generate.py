@@ -9,6 +9,7 @@ import hydra
 from omegaconf import DictConfig
 
 from bc_lightning import conf_dir
+from bc_lightning.cli_errors import exit_on_user_error
 
 log = logging.getLogger(__name__)
 
@@ -45,6 +46,7 @@ def format_summary(info: dict) -> str:
 
 
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="generate")
+@exit_on_user_error
 def main(cfg: DictConfig) -> None:
     info = generate(cfg)
     print(format_summary(info))

@@ -11,9 +11,11 @@ import hydra
 from omegaconf import DictConfig
 
 from bc_lightning import conf_dir
+from bc_lightning.cli_errors import exit_on_user_error
 
 
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="train_player")
+@exit_on_user_error
 def main(cfg: DictConfig) -> dict:
     from bc_lightning.players.train import train_player
 

@@ -18,6 +18,7 @@ import torch
 from omegaconf import DictConfig
 
 from bc_lightning import conf_dir
+from bc_lightning.cli_errors import exit_on_user_error
 
 log = logging.getLogger(__name__)
 
@@ -172,6 +173,7 @@ def synthesize(cfg: DictConfig) -> dict:
 
 
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="synthesize")
+@exit_on_user_error
 def main(cfg: DictConfig) -> None:
     s = synthesize(cfg)
     print(json.dumps({k: s[k] for k in ("game", "prior", "samples", "encoded")}, indent=1))

@@ -16,6 +16,7 @@ import hydra
 from omegaconf import DictConfig, OmegaConf
 
 from bc_lightning import conf_dir
+from bc_lightning.cli_errors import exit_on_user_error
 from bc_lightning.paper import protocol_deviations
 
 log = logging.getLogger(__name__)
@@ -88,7 +89,11 @@ def train(cfg: DictConfig) -> dict:
         # Two 1-thread runs side by side beat one 2-thread run on a 2-core machine.
         torch.set_num_threads(int(cfg.torch_threads))
 
-    from bc_lightning.players import PlayerLoadError
+    from bc_lightning.checkpoint_io import check_checkpoint
+    from bc_lightning.players import PlayerLoadError, player_record
+
+    ckpt_path = _resolve_ckpt(cfg.get("ckpt_path"), out_dir)
+    check_checkpoint(ckpt_path)  # before the player, the data and the model: a bad file fails at once
 
     try:
         player = instantiate(cfg.player)
@@ -113,7 +118,7 @@ def train(cfg: DictConfig) -> dict:
     # A multi-stage model (the Separate VAE) knows how many epochs it needs in all.
     max_epochs = int(getattr(model, "total_epochs", None) or cfg.trainer.max_epochs)
     trainer = instantiate(cfg.trainer, callbacks=callbacks, logger=logger, max_epochs=max_epochs)
-    trainer.fit(model, datamodule=dm, ckpt_path=_resolve_ckpt(cfg.get("ckpt_path"), out_dir))
+    trainer.fit(model, datamodule=dm, ckpt_path=ckpt_path, weights_only=True)
 
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items() if v.numel() == 1}
     ckpts = [c for c in callbacks if isinstance(c, L.pytorch.callbacks.ModelCheckpoint)]
@@ -123,7 +128,7 @@ def train(cfg: DictConfig) -> dict:
     results = {
         "game": game,
         "model": str(model.hparams.get("model_name", type(model).__name__)),
-        "player": {"name": player.name, "identity": player.identity},
+        "player": player_record(player),
         "dataset": {"dir": data_info["dataset_dir"], **dm.counts()},
         "val_acc_final": metrics.get("val/acc"),
         "val_acc_best": best,
@@ -173,6 +178,7 @@ def _flat(d: dict, prefix: str = "") -> dict:
 
 
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="train")
+@exit_on_user_error
 def main(cfg: DictConfig) -> float | None:
     results = train(cfg)
     print(json.dumps({k: results.get(k) for k in ("game", "model", "status", "val_acc_final", "val_acc_best",

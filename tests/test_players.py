@@ -16,8 +16,9 @@ from bc_lightning.players import (
     load_embedded,
     load_file,
     load_hub,
+    player_record,
 )
-from bc_lightning.players.sb3 import EMBEDDED_DIR, embedded_games, hub_repo
+from bc_lightning.players.sources import EMBEDDED_DIR, embedded_games, hub_repo
 from bc_lightning.players.score import score_player
 
 
@@ -123,6 +124,7 @@ def test_hub_player_from_local_cache_in_hub_layout(tmp_path, monkeypatch):
                             "cache_dir": str(tmp_path / "hub")})
     player = instantiate(cfg)
     assert player.n_actions == 4 and player.algo == "dqn"
+    assert player.revision == rev and player_record(player)["revision"] == rev  # recorded in results
 
 
 def test_player_command_trains_resumes_and_reproduces_its_card(tmp_path):

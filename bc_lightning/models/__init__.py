@@ -14,6 +14,7 @@ from pathlib import Path
 
 import torch
 
+from bc_lightning.checkpoint_io import load_checkpoint
 from bc_lightning.models.base import ImitatorModule
 from bc_lightning.models.cnn import CNNImitator
 from bc_lightning.models.combined import CombinedVAE
@@ -48,7 +49,7 @@ def load_imitator(
     are given they must match the checkpoint's, else ValueError names both sides.
     """
     path = Path(path)
-    ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    ckpt = load_checkpoint(path)  # weights only; a checkpoint that carries code is refused
     hp = ckpt.get("hyper_parameters")
     if not hp or "model_name" not in hp:
         raise ValueError(f"checkpoint {path} has no imitator hyper_parameters (model_name missing)")
@@ -63,7 +64,7 @@ def load_imitator(
             f"checkpoint {path} is a {hp['model_name']} imitator for {hp.get('game')} with "
             f"{hp.get('n_actions')} actions, but {' and '.join(asked)} was asked for"
         )
-    model = cls.load_from_checkpoint(path, map_location=map_location)
+    model = cls.load_from_checkpoint(path, map_location=map_location, weights_only=True)
     model.eval()
     log.info("Loaded %s imitator for %s from %s", hp["model_name"], hp.get("game"), path)
     return model

@@ -1,13 +1,14 @@
-"""Players: the one Player interface and the three sources (file, hub, embedded)."""
+"""Players: the one Player interface, the one pickle-free loader and the three sources (file, hub, embedded)."""
 
 from bc_lightning.players.base import (
     Player,
     PlayerLoadError,
     RandomPlayer,
     check_player_fits,
+    player_record,
 )
-from bc_lightning.players.sb3 import (
-    SB3Player,
+from bc_lightning.players.loader import FilePlayer, GreedyPolicy, load_player, load_policy
+from bc_lightning.players.sources import (
     embedded_games,
     load_embedded,
     load_file,
@@ -15,13 +16,17 @@ from bc_lightning.players.sb3 import (
 )
 
 __all__ = [
+    "FilePlayer",
+    "GreedyPolicy",
     "Player",
     "PlayerLoadError",
     "RandomPlayer",
-    "SB3Player",
     "check_player_fits",
     "embedded_games",
     "load_embedded",
     "load_file",
     "load_hub",
+    "load_player",
+    "load_policy",
+    "player_record",
 ]

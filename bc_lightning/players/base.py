@@ -52,3 +52,10 @@ def check_player_fits(player: Player, game: str, n_actions: int) -> None:
             f"Use a player trained on {game} (player=embedded, player=hub, or player=file "
             "player.path=<zip of a {game} agent>)."
         )
+
+
+def player_record(player: Player) -> dict:
+    """What a run's results record about its player: name and identity, and, for a loaded file,
+    its source, format, full sha256 and (``player=hub``) the revision downloaded."""
+    record = getattr(player, "record", None)
+    return record() if callable(record) else {"name": player.name, "identity": player.identity}

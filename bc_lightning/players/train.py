@@ -17,8 +17,9 @@ from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 
 from bc_lightning.envs import make_sb3_vec_env
 from bc_lightning.games import check_game, n_actions
-from bc_lightning.players.base import RandomPlayer
-from bc_lightning.players.sb3 import SB3Player
+from bc_lightning.players.base import PlayerLoadError, RandomPlayer
+from bc_lightning.players.loader import load_player
+from bc_lightning.players.sb3_zip import read_member_weights, read_sb3_zip
 from bc_lightning.players.score import score_player
 
 log = logging.getLogger(__name__)
@@ -80,9 +81,27 @@ def _latest_checkpoint(ckpt_dir: Path) -> Path | None:
     return ckpts[-1] if ckpts else None
 
 
+def load_checkpoint_weights(model: PPO, path: Path) -> None:
+    """Resume ``model`` (built from the same config) from our checkpoint zip without unpickling it.
+
+    The policy and optimizer states load with ``torch.load(weights_only=True)`` and the step
+    counters come from the ``data`` JSON; the schedules are the config's, as in the first segment.
+    """
+    z = read_sb3_zip(path)
+    try:
+        model.policy.load_state_dict(z.state_dict)
+        if z.has_optimizer:
+            model.policy.optimizer.load_state_dict(read_member_weights(path, "policy.optimizer.pth"))
+        for key in ("num_timesteps", "_n_updates", "_episode_num"):
+            setattr(model, key, int(z.data.get(key, 0)))
+    except (RuntimeError, ValueError, KeyError, TypeError) as e:
+        raise PlayerLoadError(f"Checkpoint {path} does not fit this PPO configuration ({type(e).__name__}: {e}). "
+                              "Resume with the command that started the training, or use a fresh out_dir.") from None
+
+
 def evaluate_card(zip_path: Path, game: str, episodes: int, seed: int) -> dict:
     """Score the player and a random player on the same seeds (full games, raw reward)."""
-    player = SB3Player(zip_path, game)
+    player = load_player(zip_path, game)
     scores = score_player(player, game, episodes=episodes, seed=seed)
     rand = score_player(RandomPlayer(n_actions(game), seed), game, episodes=episodes, seed=seed)
     return {
@@ -123,25 +142,24 @@ def train_player(cfg) -> dict:
     t0 = time.time()
     prior_wall = 0.0
     wall_file = out / "wall_time_s.txt"
+    model = PPO(
+        "CnnPolicy",
+        venv,
+        n_steps=ppo.n_steps,
+        n_epochs=ppo.n_epochs,
+        batch_size=ppo.batch_size,
+        learning_rate=linear(ppo.learning_rate),
+        clip_range=linear(ppo.clip_range),
+        vf_coef=ppo.vf_coef,
+        ent_coef=ppo.ent_coef,
+        seed=cfg.seed,
+        device="cpu",
+        verbose=0,
+    )
     if resume is not None:
         log.info("resuming from %s", resume)
-        model = PPO.load(resume, env=venv, device="cpu")
+        load_checkpoint_weights(model, resume)
         prior_wall = float(wall_file.read_text()) if wall_file.is_file() else 0.0
-    else:
-        model = PPO(
-            "CnnPolicy",
-            venv,
-            n_steps=ppo.n_steps,
-            n_epochs=ppo.n_epochs,
-            batch_size=ppo.batch_size,
-            learning_rate=linear(ppo.learning_rate),
-            clip_range=linear(ppo.clip_range),
-            vf_coef=ppo.vf_coef,
-            ent_coef=ppo.ent_coef,
-            seed=cfg.seed,
-            device="cpu",
-            verbose=0,
-        )
 
     class _Wall(BaseCallback):
         def _on_step(self) -> bool:

@@ -1,4 +1,10 @@
-# Any SB3 zip: DQN, QR-DQN (sb3-contrib), PPO, A2C, RL Zoo files. Set player.path=<zip>.
+# A player file on disk: an SB3 zip (DQN, QR-DQN from sb3-contrib, PPO, A2C; SB3 1.0 to 2.x, RL Zoo
+# files included) or a Stable-Baselines 2 RL Zoo v1.4 DQN .pkl (the paper's own player family).
+# Loaded without running the file's code. Set player.path=<file>.
 _target_: bc_lightning.players.load_file
 path: null
 game: ${game.name}
+# Pin the exact file: a different sha256 fails, naming both hashes.
+sha256: null
+# Only for a zip you trust: let SB3 unpickle it (runs code from the file; needed for custom policies).
+trust_pickle: false

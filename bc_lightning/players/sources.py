@@ -1,0 +1,87 @@
+"""The three player sources: a local file, the Hugging Face Hub, or the players embedded in the package.
+
+All three go through the one pickle-free loader (:func:`bc_lightning.players.loader.load_player`).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from pathlib import Path
+
+from bc_lightning.games import check_game
+from bc_lightning.players.base import PlayerLoadError
+from bc_lightning.players.loader import FilePlayer, load_player
+
+log = logging.getLogger(__name__)
+
+EMBEDDED_DIR = Path(__file__).resolve().parent / "embedded"
+
+
+def load_file(path: str, game: str, trust_pickle: bool = False, sha256: str | None = None,
+              device: str = "cpu") -> FilePlayer:
+    """``player=file``: an SB3 zip (DQN, QR-DQN, PPO, A2C) or an SB2 RL Zoo DQN ``.pkl`` on disk."""
+    if not path:
+        raise PlayerLoadError("player=file needs player.path=<path to an SB3 .zip or an SB2 zoo .pkl>.")
+    return load_player(path, game, trust_pickle=trust_pickle, sha256=sha256)
+
+
+def embedded_games() -> list[str]:
+    """Games with an embedded (default-variant) player."""
+    return sorted(p.stem for p in EMBEDDED_DIR.glob("*.zip") if "-" not in p.stem)
+
+
+def load_embedded(game: str, sha256: str | None = None, device: str = "cpu") -> FilePlayer:
+    """``player=embedded``: the players that ship inside the package."""
+    check_game(game)
+    path = EMBEDDED_DIR / f"{game}.zip"
+    if not path.is_file():
+        raise PlayerLoadError(
+            f"No embedded player for {game}; embedded players exist for {', '.join(embedded_games()) or 'no game'}. "
+            f"Train one with `python -m bc_lightning.player game={game}` and pass it with "
+            "player=file player.path=<zip>, or use player=hub where the network is reachable."
+        )
+    return load_player(path, game, sha256=sha256, name=f"embedded-ppo-{game}", source="embedded")
+
+
+def hub_repo(game: str) -> tuple[str, str]:
+    """The RL Zoo DQN agent's Hub repo and file name for ``game`` (the closest public stand-in)."""
+    check_game(game)
+    return f"sb3/dqn-{game}NoFrameskip-v4", f"dqn-{game}NoFrameskip-v4.zip"
+
+
+def _revision(local: str) -> str | None:
+    """The commit a file in huggingface_hub's cache belongs to: ``.../snapshots/<commit>/<file>``."""
+    parts = Path(local).parts
+    return parts[parts.index("snapshots") + 1] if "snapshots" in parts[:-1] else None
+
+
+def load_hub(game: str, cache_dir: str | None = None, trust_pickle: bool = False, sha256: str | None = None,
+             device: str = "cpu") -> FilePlayer:
+    """``player=hub``: ``sb3/dqn-{Game}NoFrameskip-v4``, from the local cache when it is there.
+
+    The closest public stand-in (SB3 RL Zoo DQN) for the paper's player, which was an SB2 zoo DQN
+    trained further. The revision downloaded is recorded as ``player.revision``.
+    """
+    repo_id, filename = hub_repo(game)
+    hint = (
+        f"Could not get {repo_id}/{filename} from the Hugging Face Hub (offline?). "
+        "Use player=embedded (ships with the package) or player=file player.path=<local zip>"
+    )
+    try:
+        from huggingface_hub import hf_hub_download
+    except ImportError as e:
+        raise PlayerLoadError(f"{hint}; player=hub needs `pip install huggingface_hub`.") from e
+    try:
+        local = hf_hub_download(repo_id, filename, cache_dir=cache_dir, local_files_only=True)
+    except Exception:  # noqa: BLE001 - not cached: try the network once, briefly
+        if os.environ.get("HF_HUB_OFFLINE", "0") not in ("0", "", "false", "False"):
+            raise PlayerLoadError(f"{hint}. HF_HUB_OFFLINE is set and the file is not cached.") from None
+        try:
+            local = hf_hub_download(repo_id, filename, cache_dir=cache_dir, etag_timeout=5)
+        except Exception as e:
+            raise PlayerLoadError(f"{hint}. Cause: {type(e).__name__}: {e}") from e
+    revision = _revision(local)
+    log.info("player=hub: %s at revision %s", repo_id, revision)
+    return load_player(local, game, trust_pickle=trust_pickle, sha256=sha256, name=f"hub-{repo_id}",
+                       source="hub", revision=revision)
