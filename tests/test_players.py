@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -150,8 +151,28 @@ def test_player_command_trains_resumes_and_reproduces_its_card(tmp_path):
         assert "policy.optimizer.pth" not in z.namelist() and "policy.pth" in z.namelist()
     assert json.loads((tmp_path / "Breakout.json").read_text())["score_mean"] == card["score_mean"]
 
-    # A second invocation resumes from the latest checkpoint and records both segments.
+    # A second invocation resumes from the latest checkpoint and records both segments. The resume
+    # reads weights only: a payload planted in the checkpoint's pickled entries never runs.
+    import base64
+    import pickle
+
+    marker = tmp_path / "pwned"
+
+    class Payload:
+        def __reduce__(self):
+            return (Path.touch, (marker,))
+
+    ckpt = tmp_path / "checkpoints" / "ppo_128_steps.zip"
+    with zipfile.ZipFile(ckpt) as z:
+        members = {i.filename: z.read(i.filename) for i in z.infolist()}
+    data = json.loads(members["data"])
+    data["ep_info_buffer"][":serialized:"] = base64.b64encode(pickle.dumps(Payload())).decode()
+    members["data"] = json.dumps(data).encode()
+    with zipfile.ZipFile(ckpt, "w") as z:
+        for name, blob in members.items():
+            z.writestr(name, blob)
     card = train_player(cfg("steps=192"))
+    assert not marker.exists()
     assert card["steps"] == 192
     assert [(h["event"], h["steps"]) for h in card["history"]] == [("start", 0), ("end", 128), ("start", 128), ("end", 192)]
 

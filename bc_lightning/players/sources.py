@@ -18,8 +18,7 @@ log = logging.getLogger(__name__)
 EMBEDDED_DIR = Path(__file__).resolve().parent / "embedded"
 
 
-def load_file(path: str, game: str, trust_pickle: bool = False, sha256: str | None = None,
-              device: str = "cpu") -> FilePlayer:
+def load_file(path: str, game: str, trust_pickle: bool = False, sha256: str | None = None) -> FilePlayer:
     """``player=file``: an SB3 zip (DQN, QR-DQN, PPO, A2C) or an SB2 RL Zoo DQN ``.pkl`` on disk."""
     if not path:
         raise PlayerLoadError("player=file needs player.path=<path to an SB3 .zip or an SB2 zoo .pkl>.")
@@ -31,7 +30,7 @@ def embedded_games() -> list[str]:
     return sorted(p.stem for p in EMBEDDED_DIR.glob("*.zip") if "-" not in p.stem)
 
 
-def load_embedded(game: str, sha256: str | None = None, device: str = "cpu") -> FilePlayer:
+def load_embedded(game: str, sha256: str | None = None) -> FilePlayer:
     """``player=embedded``: the players that ship inside the package."""
     check_game(game)
     path = EMBEDDED_DIR / f"{game}.zip"
@@ -56,8 +55,8 @@ def _revision(local: str) -> str | None:
     return parts[parts.index("snapshots") + 1] if "snapshots" in parts[:-1] else None
 
 
-def load_hub(game: str, cache_dir: str | None = None, trust_pickle: bool = False, sha256: str | None = None,
-             device: str = "cpu") -> FilePlayer:
+def load_hub(game: str, cache_dir: str | None = None, trust_pickle: bool = False,
+             sha256: str | None = None) -> FilePlayer:
     """``player=hub``: ``sb3/dqn-{Game}NoFrameskip-v4``, from the local cache when it is there.
 
     The closest public stand-in (SB3 RL Zoo DQN) for the paper's player, which was an SB2 zoo DQN
