@@ -127,7 +127,7 @@ def test_killed_run_resumes_with_ckpt_path_last(tmp_path, cache):
     # last.ckpt is the end of training (not the best epoch), overwritten in place by the resumed run.
     import torch
 
-    ckpt = torch.load(last, map_location="cpu", weights_only=False)
+    ckpt = torch.load(last, map_location="cpu", weights_only=True)
     assert (ckpt["epoch"], ckpt["global_step"]) == (2, 3 * 8)
     assert res["checkpoints"]["last"] == str(last)
     assert not list(last.parent.glob("last-v*.ckpt"))
