@@ -11,6 +11,7 @@ log_every: 20000
 torch_threads: null     # e.g. 1 to run two trainings side by side on 2 cores
 evaluate_only: false    # score an existing ${out_dir}/${game.name}.zip (or evaluate_path) and print the card
 evaluate_path: null
+write_card: false       # with evaluate_only: write the re-scored card back over ${out_dir}/${game.name}.json
 eval_episodes: 10
 eval_seed: 10000
 

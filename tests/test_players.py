@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import zipfile
 from pathlib import Path
 
@@ -19,19 +20,72 @@ from bc_lightning.players import (
     load_hub,
     player_record,
 )
-from bc_lightning.players.sources import EMBEDDED_DIR, embedded_games, hub_repo
+from bc_lightning.players.sources import EMBEDDED_DIR, embedded_games, embedded_variants, hub_repo
 from bc_lightning.players.score import score_player
 
 
-@pytest.mark.parametrize("game", embedded_games())
-def test_embedded_player_beats_random(game):
-    """Same seeds, bounded steps: the shipped player earns clearly more than a random one."""
-    player = load_embedded(game)
+EMBEDDED = [(g, v) for g in embedded_games() for v in embedded_variants(g)]
+
+
+@pytest.mark.parametrize(("game", "variant"), EMBEDDED, ids=[f"{g}-{v}" for g, v in EMBEDDED])
+def test_embedded_player_card_and_play(game, variant):
+    """Each shipped player has a complete card, and on fixed seeds (bounded steps) it earns clearly
+    more than a random player."""
+    import math
+
+    from bc_lightning.evaluation.callback import action_labels
+    from bc_lightning.players.sources import embedded_path
+
+    path = embedded_path(game, variant)
+    card = json.loads(path.with_suffix(".json").read_text())
+    labels = action_labels(game)
+    assert card["game"] == game and card["file"] == path.name and card["file_bytes"] == path.stat().st_size
+    assert card["algorithm"] and card["steps"] > 0 and card["command"]
+    assert card["eval_episodes"] == len(card["scores"]) == len(card["sticky_scores"]) == 10
+    assert card["score_mean"] == pytest.approx(np.mean(card["scores"]))
+    assert card["score_mean"] > card["random_score_mean"]
+    assert card["sticky_p"] == 0.25 and card["sticky_score_mean"] == pytest.approx(np.mean(card["sticky_scores"]))
+    share = card["action_share"]
+    assert list(share) == labels and sum(share.values()) == pytest.approx(1.0) and card["action_steps"] > 0
+    assert card["majority_action"] == max(share, key=share.get)
+    assert card["majority_action_share"] == pytest.approx(max(share.values()))
+    p = np.array([v for v in share.values() if v > 0])
+    assert card["action_entropy_bits"] == pytest.approx(float(-(p * np.log2(p)).sum()))
+    assert 0.0 <= card["action_entropy_bits"] <= math.log2(len(labels))
+
+    player = load_embedded(game, variant=variant)
     assert player.n_actions == {"Breakout": 4, "Pong": 6}.get(game, player.n_actions)
     ours = score_player(player, game, episodes=4, seed=123, max_steps=1200)
     rand = score_player(RandomPlayer(player.n_actions, 123), game, episodes=4, seed=123, max_steps=1200)
     margin = 5.0
     assert ours.mean() > rand.mean() + margin, (ours, rand)
+
+
+def test_embedded_variants_select_and_unknown_fails(tmp_path, monkeypatch):
+    """player.variant picks <Game>-<variant>.zip; an unknown one fails in one line listing the variants."""
+    import shutil
+
+    from hydra import compose, initialize_config_dir
+
+    from bc_lightning import conf_dir
+    from bc_lightning.players import sources
+
+    for name in ("Breakout.zip", "Breakout.json"):
+        (tmp_path / name).symlink_to(EMBEDDED_DIR / name)
+    shutil.copy(EMBEDDED_DIR / "Breakout.zip", tmp_path / "Breakout-alt.zip")
+    (tmp_path / "Breakout-alt.json").write_text("{}")
+    monkeypatch.setattr(sources, "EMBEDDED_DIR", tmp_path)
+    assert embedded_variants("Breakout") == ["default", "alt"] and embedded_games() == ["Breakout"]
+    with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+        cfg = compose("train", overrides=["game=Breakout", "player.variant=alt"])
+        default = compose("train", overrides=["game=Breakout"])
+    alt = instantiate(cfg.player)
+    assert alt.name == "embedded-Breakout-alt" and alt.path == tmp_path / "Breakout-alt.zip"
+    assert instantiate(default.player).name == "embedded-ppo-Breakout"
+    with pytest.raises(PlayerLoadError) as e:
+        load_embedded("Breakout", variant="nope")
+    msg = str(e.value)
+    assert "\n" not in msg and "'nope'" in msg and "default, alt" in msg
 
 
 def test_default_player_config_is_embedded():

@@ -10,6 +10,7 @@ from bc_lightning.players.base import (
 from bc_lightning.players.loader import FilePlayer, GreedyPolicy, load_player, load_policy
 from bc_lightning.players.sources import (
     embedded_games,
+    embedded_variants,
     load_embedded,
     load_file,
     load_hub,
@@ -23,6 +24,7 @@ __all__ = [
     "RandomPlayer",
     "check_player_fits",
     "embedded_games",
+    "embedded_variants",
     "load_embedded",
     "load_file",
     "load_hub",

@@ -120,8 +120,9 @@ def _load_seq(seq: nn.Sequential, sub: dict[str, torch.Tensor]) -> None:
 def rebuild_sb3(z: SB3Zip) -> tuple[SB3Greedy, str]:
     """The greedy network of an SB3 zip, and its algorithm name (dqn, qrdqn, ppo, a2c)."""
     path, obs, act = z.path, z.observation_space, z.action_space
-    if act.kind != "Discrete" or act.n is None:
-        raise PlayerLoadError(f"Player file {path} has action space {act.kind}{act.shape}; a player needs Discrete actions.")
+    if act.kind != "Discrete" or act.n is None or act.start != 0:
+        raise PlayerLoadError(f"Player file {path} has action space {act.kind}{act.shape} (start {act.start}); "
+                              "a player needs Discrete actions from 0.")
     if obs.kind != "Box":
         raise _refuse(path, f"its observation space is {obs.kind or 'unknown'}; only Box observations are supported")
     kwargs = z.policy_kwargs

@@ -32,6 +32,7 @@ class SpaceInfo:
     shape: tuple[int, ...] = ()
     dtype: str = ""
     n: int | None = None
+    start: int = 0  # Discrete(start=...): actions start there (gymnasium)
     low: str | None = None  # numpy repr, possibly elided with "..."
     high: str | None = None
 
@@ -72,10 +73,11 @@ def _space(entry, what: str, path: Path) -> SpaceInfo:
     shape = entry.get("_shape", entry.get("shape"))
     try:
         n = int(entry["n"]) if "n" in entry else None
+        start = int(entry.get("start") or 0)
         shape = tuple(int(s) for s in shape) if shape is not None else ()
     except (TypeError, ValueError):
         raise PlayerLoadError(f"Player file {path}: its {what} has unreadable plain fields; {TRUST_HINT}.") from None
-    return SpaceInfo(kind=kind, shape=shape, dtype=str(entry.get("dtype", "")), n=n,
+    return SpaceInfo(kind=kind, shape=shape, dtype=str(entry.get("dtype", "")), n=n, start=start,
                      low=entry.get("low") if isinstance(entry.get("low"), str) else None,
                      high=entry.get("high") if isinstance(entry.get("high"), str) else None)
 

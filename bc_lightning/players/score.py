@@ -4,28 +4,46 @@ from __future__ import annotations
 
 import numpy as np
 
-from bc_lightning.envs import make_sb3_vec_env
+from bc_lightning.envs import check_sticky_p, make_sb3_vec_env
 from bc_lightning.players.base import Player
 
 
-def score_player(
-    player: Player, game: str, *, episodes: int = 10, seed: int = 10_000, max_steps: int = 27_000
-) -> np.ndarray:
-    """Play ``episodes`` full games in parallel and return their raw scores, float64 (episodes,).
+def play_games(
+    player: Player, game: str, *, episodes: int = 10, seed: int = 10_000, max_steps: int = 27_000,
+    sticky_p: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Play ``episodes`` full games in parallel; return their raw scores, float64 (episodes,), and
+    the counts of the player's selected actions over all their steps, int64 (n_actions,).
 
     Lives are lost the way the player was trained on them (terminal on life loss, FIRE on each
     new life), and the full-game return is read from the Monitor inside the wrappers, so a greedy
     player that would never press FIRE cannot hang the game. A game that reaches ``max_steps``
     agent steps is scored by what it had earned so far.
+
+    ``sticky_p`` applies the protocol's sticky actions as the environment factory does
+    (:class:`bc_lightning.envs.AtariVecEnv`): with probability ``sticky_p`` the previous *taken*
+    action is taken again, once a previous action exists; game ``i`` draws from its own generator
+    seeded by ``(seed, i)``.
     """
+    check_sticky_p(sticky_p)
     venv = make_sb3_vec_env(game, episodes, seed, terminal_on_life_loss=True, clip_reward=False)
     obs = venv.reset()
     scores = np.full(episodes, np.nan)
     partial = np.zeros(episodes)
+    counts = np.zeros(player.n_actions, dtype=np.int64)
+    rngs = [np.random.default_rng([seed, i]) for i in range(episodes)]
+    prev = np.full(episodes, -1, dtype=np.int64)
     for _ in range(max_steps):
-        actions = player.act(obs.transpose(0, 3, 1, 2))
-        actions = np.where(np.isnan(scores), actions, 0)
-        obs, reward, _, infos = venv.step(actions)
+        playing = np.isnan(scores)
+        selected = np.asarray(player.act(obs.transpose(0, 3, 1, 2)), dtype=np.int64)
+        counts += np.bincount(selected[playing], minlength=player.n_actions)
+        taken = selected.copy()
+        if sticky_p > 0:
+            for i in np.flatnonzero(playing):
+                if prev[i] >= 0 and rngs[i].random() < sticky_p:
+                    taken[i] = prev[i]
+        prev = taken
+        obs, reward, _, infos = venv.step(np.where(playing, taken, 0))
         partial += reward
         for i, info in enumerate(infos):
             if np.isnan(scores[i]) and "episode" in info:
@@ -33,4 +51,25 @@ def score_player(
         if not np.isnan(scores).any():
             break
     venv.close()
-    return np.where(np.isnan(scores), partial, scores)
+    return np.where(np.isnan(scores), partial, scores), counts
+
+
+def score_player(
+    player: Player, game: str, *, episodes: int = 10, seed: int = 10_000, max_steps: int = 27_000,
+    sticky_p: float = 0.0,
+) -> np.ndarray:
+    """The raw full-game scores of :func:`play_games`, float64 (episodes,)."""
+    return play_games(player, game, episodes=episodes, seed=seed, max_steps=max_steps, sticky_p=sticky_p)[0]
+
+
+def action_distribution(counts: np.ndarray, labels: list[str]) -> dict:
+    """Share of each action (by name), entropy in bits and the majority action's share."""
+    p = counts / max(int(counts.sum()), 1)
+    nz = p[p > 0]
+    return {
+        "action_share": {label: float(s) for label, s in zip(labels, p)},
+        "action_entropy_bits": float(-(nz * np.log2(nz)).sum()),
+        "majority_action": labels[int(p.argmax())],
+        "majority_action_share": float(p.max()),
+        "action_steps": int(counts.sum()),
+    }

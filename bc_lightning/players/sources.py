@@ -30,17 +30,37 @@ def embedded_games() -> list[str]:
     return sorted(p.stem for p in EMBEDDED_DIR.glob("*.zip") if "-" not in p.stem)
 
 
-def load_embedded(game: str, sha256: str | None = None) -> FilePlayer:
-    """``player=embedded``: the players that ship inside the package."""
+def embedded_variants(game: str) -> list[str]:
+    """The embedded players of ``game``: ``default`` (``<Game>.zip``), then each ``<Game>-<variant>.zip``."""
+    default = ["default"] if (EMBEDDED_DIR / f"{game}.zip").is_file() else []
+    return default + sorted(p.stem[len(game) + 1:] for p in EMBEDDED_DIR.glob(f"{game}-*.zip"))
+
+
+def embedded_path(game: str, variant: str | None = None) -> Path:
+    """The file of an embedded player; its card is the same name with ``.json``."""
+    return EMBEDDED_DIR / (f"{game}.zip" if variant in (None, "", "default") else f"{game}-{variant}.zip")
+
+
+def load_embedded(game: str, variant: str | None = None, sha256: str | None = None) -> FilePlayer:
+    """``player=embedded``: the players that ship inside the package; ``variant`` picks among a
+    game's several (``player.variant=<name>``; null or ``default`` is ``<Game>.zip``)."""
     check_game(game)
-    path = EMBEDDED_DIR / f"{game}.zip"
-    if not path.is_file():
+    path = embedded_path(game, variant)
+    variants = embedded_variants(game)
+    if variant not in (None, "", "default", *variants) or not path.is_file():  # only listed names: no paths
+        if variants:
+            raise PlayerLoadError(
+                f"No embedded player variant {variant!r} for {game}; its variants are: {', '.join(variants)} "
+                "(player.variant=<one of them>)."
+            )
         raise PlayerLoadError(
             f"No embedded player for {game}; embedded players exist for {', '.join(embedded_games()) or 'no game'}. "
             f"Train one with `python -m bc_lightning.player game={game}` and pass it with "
             "player=file player.path=<zip>, or use player=hub where the network is reachable."
         )
-    return load_player(path, game, sha256=sha256, name=f"embedded-ppo-{game}", source="embedded")
+    # The default variant keeps its historical name: it is part of every dataset manifest.
+    name = f"embedded-ppo-{game}" if path.stem == game else f"embedded-{path.stem}"
+    return load_player(path, game, sha256=sha256, name=name, source="embedded")
 
 
 def hub_repo(game: str) -> tuple[str, str]:

@@ -20,7 +20,7 @@ from bc_lightning.games import check_game, n_actions
 from bc_lightning.players.base import PlayerLoadError, RandomPlayer
 from bc_lightning.players.loader import load_player
 from bc_lightning.players.sb3_zip import read_member_weights, read_sb3_zip
-from bc_lightning.players.score import score_player
+from bc_lightning.players.score import action_distribution, play_games, score_player
 
 log = logging.getLogger(__name__)
 
@@ -99,10 +99,15 @@ def load_checkpoint_weights(model: PPO, path: Path) -> None:
                               "Resume with the command that started the training, or use a fresh out_dir.") from None
 
 
-def evaluate_card(zip_path: Path, game: str, episodes: int, seed: int) -> dict:
-    """Score the player and a random player on the same seeds (full games, raw reward)."""
+def evaluate_card(zip_path: Path, game: str, episodes: int, seed: int, sticky_p: float = 0.25) -> dict:
+    """Score the player and a random player on the same seeds (full games, raw reward), the
+    player's action distribution over those games, and its score with the protocol's sticky
+    actions (``sticky_p``, as the environment factory applies them) beside the score without."""
+    from bc_lightning.evaluation.callback import action_labels
+
     player = load_player(zip_path, game)
-    scores = score_player(player, game, episodes=episodes, seed=seed)
+    scores, counts = play_games(player, game, episodes=episodes, seed=seed)
+    sticky = score_player(player, game, episodes=episodes, seed=seed, sticky_p=sticky_p)
     rand = score_player(RandomPlayer(n_actions(game), seed), game, episodes=episodes, seed=seed)
     return {
         "eval_episodes": episodes,
@@ -112,6 +117,11 @@ def evaluate_card(zip_path: Path, game: str, episodes: int, seed: int) -> dict:
         "scores": scores.tolist(),
         "random_score_mean": float(rand.mean()),
         "random_score_std": float(rand.std()),
+        "sticky_p": float(sticky_p),
+        "sticky_score_mean": float(sticky.mean()),
+        "sticky_score_std": float(sticky.std()),
+        "sticky_scores": sticky.tolist(),
+        **action_distribution(counts, action_labels(game)),
     }
 
 
@@ -131,8 +141,12 @@ def train_player(cfg) -> dict:
         zip_path = Path(cfg.evaluate_path) if cfg.get("evaluate_path") else final_zip
         card = json.loads(card_path.read_text()) if card_path.is_file() and zip_path == final_zip else {"game": game}
         card.update(evaluate_card(zip_path, game, cfg.eval_episodes, cfg.eval_seed))
-        log.info("evaluated %s: %.2f +- %.2f (random %.2f)", zip_path, card["score_mean"], card["score_std"],
-                 card["random_score_mean"])
+        log.info("evaluated %s: %.2f +- %.2f (random %.2f; with sticky actions %.2f)", zip_path, card["score_mean"],
+                 card["score_std"], card["random_score_mean"], card["sticky_score_mean"])
+        if cfg.get("write_card") and zip_path == final_zip:
+            tmp = card_path.with_suffix(".json.tmp")
+            tmp.write_text(json.dumps(card, indent=2) + "\n")
+            tmp.replace(card_path)
         return card
 
     ppo = cfg.ppo
