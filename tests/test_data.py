@@ -14,7 +14,7 @@ import pytest
 from bc_lightning.data.datamodule import (
     AtariDataModule,
     split_trajectories,
-    subset_trajectories,
+    training_order,
 )
 from bc_lightning.data.generate import ensure_dataset
 from bc_lightning.data.protocol import Protocol
@@ -137,17 +137,74 @@ def test_other_player_gets_its_own_dataset(tiny_dataset, tiny_protocol):
     assert other.root != reader.root
 
 
+def _paper_records(n: int) -> list[dict]:
+    return [{"index": s.index, "random_actions": s.random_actions} for s in Protocol(trajectories=n).specs()]
+
+
+def _mix(recs, idx) -> list[int]:
+    return [sum(recs[i]["random_actions"] == m for i in idx) for m in (0, 75, 100)]
+
+
 def test_split_counts_paper_protocol():
-    recs = [{"index": s.index, "random_actions": s.random_actions} for s in Protocol().specs()]
+    recs = _paper_records(300)
     train, val = split_trajectories(recs, base=300)
-    by = lambda idx: [sum(recs[i]["random_actions"] == m for i in idx) for m in (0, 75, 100)]
-    assert by(train) == [160, 40, 40] and by(val) == [40, 10, 10]
+    assert _mix(recs, train) == [160, 40, 40] and _mix(recs, val) == [40, 10, 10]
     assert not set(train) & set(val)
-    more = recs + [{"index": 300 + i, "random_actions": Protocol().random_actions(300 + i)} for i in range(600)]
+    more = _paper_records(900)
     train9, val9 = split_trajectories(more, base=300)
-    assert val9 == val and len(train9) == 840, "Fig. 3: validation stays the same"
-    sub = subset_trajectories(recs, train, 60)
-    assert len(sub) == 60 and by(sub) == [40, 10, 10] and set(sub) <= set(train)
+    assert val9 == val and train9 == train, "the split ignores what the cache holds beyond the base"
+
+
+def test_training_sets_are_nested_and_independent_of_the_cache():
+    """Fig. 3: the set of n is the first n of one order, the same for a cache of 300, 400 or 900."""
+    orders = {}
+    for held in (300, 400, 900):
+        recs = _paper_records(held)
+        pool, _ = split_trajectories(recs, base=300)
+        orders[held] = training_order(recs, pool, base=300)
+        # The default config (no data.train_trajectories) trains on the base pool: exactly 240.
+        assert sorted(orders[held][: len(pool)]) == pool and len(pool) == 240
+    assert orders[300] == orders[400][:240] == orders[900][:240]
+    assert orders[900][:400] == orders[400][:340] + list(range(400, 460)), "extra trajectories in index order"
+    recs = _paper_records(900)
+    for n, mix in ((30, [20, 5, 5]), (60, [40, 10, 10]), (120, [80, 20, 20]), (240, [160, 40, 40])):
+        assert _mix(recs, orders[900][:n]) == mix, n
+    for n in range(1, 241):  # every prefix keeps the 4:1:1 mix as closely as whole numbers allow
+        assert all(abs(got - n * w) < 1 for got, w in zip(_mix(recs, orders[900][:n]), (4 / 6, 1 / 6, 1 / 6))), n
+
+
+def test_a_bigger_cache_trains_exactly_the_configured_trajectories(tiny_dataset, breakout_player, tmp_path):
+    """A cache folder extended by a larger request (Fig. 3) must not leak into a default run."""
+    import shutil
+
+    from hydra import compose, initialize_config_dir
+
+    from bc_lightning import conf_dir
+    from bc_lightning.train import build_datamodule
+
+    _, _, root = tiny_dataset
+    shutil.copytree(root, tmp_path / "datasets", symlinks=False, ignore=shutil.ignore_patterns(".lock"))
+    protocol = Protocol(trajectories=TINY_TRAJ, conditions=((0, 4), (30, 1), (45, 1)), max_steps=400)
+    big, _ = ensure_dataset("Breakout", breakout_player, protocol, tmp_path / "datasets", n_envs=6,
+                            trajectories=TINY_TRAJ + 6)
+    assert len(big) == TINY_TRAJ + 6 and len(big.manifest["trajectories"]) == TINY_TRAJ + 6
+
+    def dm(*extra: str):
+        with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+            cfg = compose("train", overrides=[
+                f"paths.cache_dir={tmp_path}", f"data.protocol.trajectories={TINY_TRAJ}",
+                "data.protocol.conditions=[[0,4],[30,1],[45,1]]", "data.protocol.max_steps=400",
+                "data.n_envs=6", "data.workers=0", *extra])
+        return build_datamodule(cfg, breakout_player)[0]
+
+    default = dm()
+    assert default.counts()["train_trajectories"] == 14 and default.counts()["val_trajectories"] == 4
+    assert max(default.train_idx + default.val_idx) < TINY_TRAJ
+    assert len(default.reader) == TINY_TRAJ, "the reader shows the configured trajectories only"
+    bigger = dm("data.train_trajectories=17")
+    assert bigger.train_idx == sorted(default.train_idx + [18, 19, 20]) and bigger.val_idx == default.val_idx
+    smaller = dm("data.train_trajectories=7")
+    assert set(smaller.train_idx) < set(default.train_idx)
 
 
 def test_too_few_trajectories_for_split():

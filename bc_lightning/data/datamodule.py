@@ -20,8 +20,9 @@ def split_trajectories(
 ) -> tuple[list[int], list[int]]:
     """Split the first ``base`` trajectories 80/20, seeded and stratified by start condition.
 
-    Trajectories beyond ``base`` (generated for Fig. 3) all go to the training pool, so the
-    validation set is the same whatever the training-set size. Returns sorted index lists.
+    Only the first ``base`` trajectories take part, whatever else the dataset holds, so the
+    split and the validation set are the same for every training-set size and cache content.
+    Returns ``(training pool, validation)`` as sorted index lists.
     """
     if len(records) < base:
         raise DatasetError(f"the dataset has {len(records)} trajectories, but the split needs {base}.")
@@ -41,30 +42,38 @@ def split_trajectories(
             )
         val += idx[:k].tolist()
         train += idx[k:].tolist()
-    train += [r["index"] for r in records[base:]]
     return sorted(train), sorted(val)
 
 
-def subset_trajectories(
-    records: Sequence[dict], pool: Sequence[int], n: int, *, seed: int = 0
-) -> list[int]:
-    """A seeded subset of ``n`` trajectories of ``pool``, keeping the start-condition mix."""
-    if n >= len(pool):
-        return sorted(pool)
+def training_order(records: Sequence[dict], pool: Sequence[int], *, base: int, seed: int = 0) -> list[int]:
+    """Every training trajectory in the order training sets take them: a set of ``n`` is the first ``n``.
+
+    First the base split's training ``pool``, each start condition shuffled (seeded) and the
+    conditions interleaved so that every prefix keeps the pool's start mix as closely as whole
+    numbers allow; then the trajectories beyond ``base`` in index order (generated with the same
+    start cycle). Sets of different sizes are therefore nested, and a set of ``n`` does not
+    depend on how many trajectories the dataset holds beyond ``max(n - len(pool), 0)`` extra ones.
+    """
     rng = np.random.default_rng(seed + 1)
     by: dict[int, list[int]] = {}
-    for i in pool:
+    for i in sorted(pool):
         by.setdefault(records[i]["random_actions"], []).append(i)
-    out: list[int] = []
-    share = n / len(pool)
+    queues = {}
     for m in sorted(by):
         idx = np.array(by[m])
         rng.shuffle(idx)
-        out += idx[: int(round(len(idx) * share))].tolist()
-    # Rounding per condition can miss by one or two: top up or trim deterministically.
-    rest = [i for i in rng.permutation(pool).tolist() if i not in set(out)]
-    out = (out + rest)[:n]
-    return sorted(out)
+        queues[m] = idx.tolist()
+    share = {m: len(q) / len(pool) for m, q in queues.items()} if len(pool) else {}
+    taken = dict.fromkeys(queues, 0)
+    order: list[int] = []
+    for k in range(1, len(pool) + 1):
+        # The condition furthest below its share of a k-trajectory set goes next (ties: the
+        # smaller random-action count), so every prefix is as close to the mix as it can be.
+        m = max((c for c in queues if taken[c] < len(queues[c])), key=lambda c: (k * share[c] - taken[c], -c))
+        order.append(queues[m][taken[m]])
+        taken[m] += 1
+    order += [r["index"] for r in records[base:]]
+    return order
 
 
 class StackDataset(Dataset):
@@ -149,8 +158,9 @@ class _SeededRandomSampler(Sampler[int]):
 class AtariDataModule(L.LightningDataModule):
     """Feeds ``(obs uint8 (B, 4, 84, 84), selected action int64 (B,))`` batches.
 
-    The split is by trajectory (:func:`split_trajectories`); ``train_trajectories`` takes a
-    seeded subset of the training pool. Under DDP each rank gets a disjoint shard through a
+    The split is by trajectory (:func:`split_trajectories`); the training set is the base split's
+    training pool, or with ``train_trajectories`` the first that many of :func:`training_order`
+    (nested sets for Fig. 3). Trajectories beyond those are never read. Under DDP each rank gets a disjoint shard through a
     ``DistributedSampler``; ranks read their own samples and never load the dataset into memory.
     Set the trainer's ``use_distributed_sampler=False``: this module shards by itself.
     """
@@ -176,13 +186,15 @@ class AtariDataModule(L.LightningDataModule):
         self.shuffle_seed = shuffle_seed
         pool, self.val_idx = split_trajectories(reader.records, base=base_trajectories,
                                                 val_fraction=val_fraction, seed=split_seed)
-        if train_trajectories is not None and train_trajectories > len(pool):
+        order = training_order(reader.records, pool, base=base_trajectories, seed=split_seed)
+        n = len(pool) if train_trajectories is None else int(train_trajectories)
+        if n > len(order):
             raise DatasetError(
-                f"data.train_trajectories={train_trajectories} but the dataset has {len(pool)} training "
+                f"data.train_trajectories={train_trajectories} but the dataset has {len(order)} training "
                 "trajectories; generate more first (the train command does this automatically)."
             )
-        self.train_idx = pool if train_trajectories is None else subset_trajectories(
-            reader.records, pool, int(train_trajectories), seed=split_seed)
+        # Exactly the configured trajectories, whatever else the cache folder holds.
+        self.train_idx = sorted(order[:n])
         self.train_set = StackDataset(reader, self.train_idx)
         self.val_set = StackDataset(reader, self.val_idx)
 

@@ -99,8 +99,10 @@ def ensure_dataset(
     trajectories: int | None = None,
     verify: str = "full",
 ) -> tuple[DatasetReader, dict]:
-    """Return a reader over the dataset with at least ``trajectories`` trajectories (default: the
+    """Return a reader over exactly the first ``trajectories`` trajectories (default: the
     protocol's count), generating whatever is missing. Safe to kill and rerun at any moment.
+    Trajectories the folder holds beyond those (from a larger earlier request) stay on disk and
+    in the manifest, but the reader does not show them.
 
     Returns ``(reader, info)``; ``info`` has the summary, whether anything was generated, the
     steps generated, the wall time and the disk size.
@@ -117,9 +119,10 @@ def ensure_dataset(
             try:
                 reader = DatasetReader(root, game=game, player_identity=player.identity, verify="none")
                 if len(reader) >= n:
-                    reader = DatasetReader(root, game=game, player_identity=player.identity, verify=verify)
-                    log.info("reusing dataset %s (%d trajectories)", root, len(reader))
-                    return reader, _info(reader.records[:n], root, 0, 0.0, False)
+                    reader = DatasetReader(root, game=game, player_identity=player.identity, verify=verify,
+                                           trajectories=n)
+                    log.info("reusing dataset %s (%d of its %d trajectories)", root, n, len(reader.manifest["trajectories"]))
+                    return reader, _info(reader.records, root, 0, 0.0, False)
             except DatasetError as e:
                 raise DatasetError(f"{e} Use another data.cache_root, or delete {root} to regenerate it.") from e
         done = committed_records(root)
@@ -158,7 +161,7 @@ def ensure_dataset(
         while len(records) in done:
             records.append(done[len(records)])
         atomic_write_json(manifest_p, _manifest(game, player, protocol, records))
-        reader = DatasetReader(root, game=game, player_identity=player.identity, verify="none")
+        reader = DatasetReader(root, game=game, player_identity=player.identity, verify="none", trajectories=n)
     return reader, _info(records[:n], root, generated, time.time() - t0, bool(todo))
 
 

@@ -163,10 +163,13 @@ class DatasetReader:
     Frames are fetched with ``os.pread`` (four frames per sample), so the resident memory stays
     flat whatever the dataset's size, and the read works the same in DataLoader workers and in
     each DDP rank.
+
+    ``trajectories`` limits the reader to the first that many (a dataset folder may hold more,
+    generated for a larger request); ``None`` reads every committed one.
     """
 
     def __init__(self, root: str | Path, *, game: str | None = None, player_identity: str | None = None,
-                 verify: str = "full") -> None:
+                 verify: str = "full", trajectories: int | None = None) -> None:
         self.root = Path(root)
         manifest_p = self.root / "manifest.json"
         if not manifest_p.is_file():
@@ -192,6 +195,10 @@ class DatasetReader:
         self.records: list[dict] = m["trajectories"]
         if [r["index"] for r in self.records] != list(range(len(self.records))):
             raise DatasetError(f"{manifest_p} does not list trajectories 0..{len(self.records) - 1} in order.")
+        if trajectories is not None:
+            if len(self.records) < trajectories:
+                raise DatasetError(f"{self.root} holds {len(self.records)} trajectories, {trajectories} were asked for.")
+            self.records = self.records[:trajectories]
         self._trajs: dict[int, Trajectory] = {}
         for rec in self.records:
             if verify in ("full", "size"):

@@ -14,7 +14,7 @@ protocol:
 split:
   val_fraction: 0.2   # by trajectory, stratified by start condition: 160+40+40 / 40+10+10
   seed: 0
-train_trajectories: null   # Fig. 3: a seeded subset, or more trajectories generated when larger
+train_trajectories: null   # null: the split's 240; Fig. 3: the first n of a nested seeded order (more generated when larger)
 batch_size: 32
 num_workers: 0
 pin_memory: false
