@@ -45,12 +45,12 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
     )
     from bc_lightning.evaluation.callback import action_labels
     from bc_lightning.games import check_game, n_actions
-    from bc_lightning.models import load_imitator
+    from bc_lightning.models import checkpoint_provenance, load_imitator
 
     game = check_game(cfg.game.name)
     if not cfg.checkpoints:
         raise ValueError("give the imitators to evaluate: checkpoints=[path/a.ckpt,path/b.ckpt]")
-    imitators, paths = {}, {}
+    imitators, paths, prov = {}, {}, {}
     for p in cfg.checkpoints:  # every checkpoint is checked before the first episode is played
         m = load_imitator(p, game=game, n_actions=n_actions(game))
         name = str(m.hparams.get("model_name"))
@@ -58,7 +58,8 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
         base = name
         while name in imitators:
             name, k = f"{base}_{k}", k + 1
-        imitators[name], paths[name] = m, str(p)
+        imitators[name], paths[name], prov[name] = m, str(p), checkpoint_provenance(p)
+        log.info("%s: %s weights (epoch %s) from %s", name, prov[name]["weights"], prov[name]["epoch"], p)
     player = instantiate(cfg.player)
     seeds = training_seeds(cfg, player)
     out_dir = Path(cfg.paths.output_dir)
@@ -69,7 +70,7 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
         res = evaluate(player, imitators, game, cond, n_envs=cfg.n_envs, workers=cfg.workers,
                        training_seeds=seeds, force=cfg.force)
         for n, r in res.items():
-            per[n][cname] = r
+            per[n][cname] = {**r, "weights": prov[n]["weights"]}
             confusion_figure(r["confusion"], labels, f"{n} {cname}").savefig(out_dir / f"confusion_{n}_{cname}.png")
     write_per_episode_csv(out_dir / "eval_per_episode.csv", per)
     results = {
@@ -77,7 +78,7 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
         "player": {"name": player.name, "identity": player.identity},
         "label": "; ".join(protocol_deviations(cfg, training=False)) or None,
         "imitators": {
-            n: {"model": str(imitators[n].hparams.get("model_name")), "checkpoint": paths[n],
+            n: {"model": str(imitators[n].hparams.get("model_name")), "checkpoint": paths[n], **prov[n],
                 **{c: summary_row(r) for c, r in per[n].items()}}
             for n in imitators
         },
@@ -88,14 +89,15 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
 
 def format_table(results: dict) -> str:
     conds = [c for c in ("interpolatory", "extrapolatory") if any(c in v for v in results["imitators"].values())]
-    head = "| imitator | " + " | ".join(f"{c} (% ± 2SE)" for c in conds) + " | non-repeated | episodes | player score |"
-    lines = [head, "|" + "---|" * (len(conds) + 4)]
+    head = "| imitator | weights | " + " | ".join(f"{c} (% ± 2SE)" for c in conds) + " | non-repeated | episodes | player score |"
+    lines = [head, "|" + "---|" * (len(conds) + 5)]
     for n, v in results["imitators"].items():
         cells = [f"{100 * v[c]['mean']:.1f} ± {100 * v[c]['se2']:.1f}" for c in conds]
         nr = " / ".join(f"{100 * v[c]['nonrepeated_mean']:.1f}" for c in conds)
         eps = " / ".join(str(v[c]["episodes"]) for c in conds)
         score = " / ".join(f"{v[c]['player_score_mean']:.1f}" for c in conds)
-        lines.append(f"| {n} | " + " | ".join(cells) + f" | {nr} | {eps} | {score} |")
+        which = f"{v.get('weights', 'unknown')} (epoch {v.get('epoch')})"
+        lines.append(f"| {n} | {which} | " + " | ".join(cells) + f" | {nr} | {eps} | {score} |")
     return "\n".join(lines)
 
 

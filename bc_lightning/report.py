@@ -2,7 +2,8 @@
 
 Reads every ``results.json`` below the folder (training runs and evaluate runs), and writes
 ``table3.md`` and ``table3.csv`` there: game x model, interpolatory and extrapolatory accuracy
-(mean ± 2SE), our stacked-frame counts, and the paper's numbers beside ours.
+(mean ± 2SE) of the best-validation checkpoint (``--weights final``: the end of training), our
+stacked-frame counts, the paper's numbers beside ours, and the files each row came from.
 """
 
 from __future__ import annotations
@@ -10,59 +11,139 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import logging
 import sys
 from pathlib import Path
 
 from bc_lightning.models import MODELS
 from bc_lightning.paper import TABLE1, TABLE3
 
+log = logging.getLogger(__name__)
 
-def collect(root: Path) -> list[dict]:
-    """One row per (game, model) result found below ``root``; later files win on duplicates."""
-    rows: dict[tuple[str, str], dict] = {}
-    for p in sorted(root.rglob("results.json"), key=lambda q: q.stat().st_mtime):
+
+#: Preference among the weights an evaluation scored, best first (``--weights any``).
+WEIGHTS = ("best", "final", "unknown")
+
+
+def _weights_of(entry: dict, checkpoint: str | None, default: str) -> str:
+    """The weights an evaluation scored: as recorded, else from the project's checkpoint names."""
+    w = entry.get("weights") or next((entry[c].get("weights") for c in ("interpolatory", "extrapolatory")
+                                      if isinstance(entry.get(c), dict) and entry[c].get("weights")), None)
+    if w:
+        return str(w)
+    name = Path(checkpoint or "").name
+    # Files written before evaluations recorded it: best-epochNN.ckpt / last.ckpt are the project's names.
+    return "best" if name.startswith("best") else "final" if name == "last.ckpt" else default
+
+
+def _read(root: Path) -> tuple[list[dict], list[dict], list[dict], list[str]]:
+    """Every results.json below ``root`` in path order: (evaluations, training runs, skipped, warnings)."""
+    evals, runs, skipped, warns = [], [], [], []
+    for p in sorted(root.rglob("results.json")):
         try:
             r = json.loads(p.read_text())
-        except json.JSONDecodeError:
+        except json.JSONDecodeError as e:
+            warns.append(f"skipped {p}: not valid JSON ({e})")
             continue
-        entries = []
+        base = {"game": r.get("game"), "player": (r.get("player") or {}).get("name"), "label": r.get("label") or "",
+                "source": str(p.relative_to(root))}
         if str(r.get("status", "")).startswith("skipped"):
-            entries = [(r.get("model"), {"skipped": r.get("reason", r["status"])}, {})]
-        elif "imitators" in r:
-            entries = [(v.get("model", n), v, {}) for n, v in r["imitators"].items()]
-        elif "model" in r:
-            entries = [(r["model"], r, r.get("dataset", {}))]
-        for model, v, ds in entries:
-            row = {"game": r.get("game"), "model": model, "source": str(p.parent),
-                   "player": (r.get("player") or {}).get("name"), "label": r.get("label", "")}
-            for c in ("interpolatory", "extrapolatory"):
-                if isinstance(v.get(c), dict):
-                    row[f"{c}_mean"] = 100 * v[c]["mean"]
-                    row[f"{c}_se2"] = 100 * v[c]["se2"]
-                    row[f"{c}_episodes"] = v[c]["episodes"]
+            skipped.append({**base, "model": r.get("model"), "reason": r.get("reason", r["status"])})
+        elif "imitators" in r:  # an evaluate run: one evaluation per imitator
+            for n, v in r["imitators"].items():
+                evals.append({**base, "model": v.get("model", n), "checkpoint": v.get("checkpoint"), "entry": v,
+                              "weights": _weights_of(v, v.get("checkpoint"), "unknown"), "epoch": v.get("epoch")})
+        elif "model" in r:  # a training run, with the end-of-fit evaluation when it ran one
+            run = {**base, "model": r["model"], "checkpoints": r.get("checkpoints") or {}, "results": r}
+            runs.append(run)
+            if any(isinstance(r.get(c), dict) for c in ("interpolatory", "extrapolatory")):
+                # The end-of-fit callback scores the weights the module holds when fit ends.
+                evals.append({**base, "model": r["model"], "checkpoint": run["checkpoints"].get("last"), "entry": r,
+                              "weights": _weights_of(r, None, "final"), "run": run,
+                              "epoch": (r.get("interpolatory") or {}).get("epoch", r.get("epochs_trained"))})
+        else:
+            warns.append(f"skipped {p}: neither a training nor an evaluation result")
+    return evals, runs, skipped, warns
+
+
+def _episodes(e: dict) -> int:
+    return sum(int(e["entry"][c]["episodes"]) for c in ("interpolatory", "extrapolatory") if isinstance(e["entry"].get(c), dict))
+
+
+def collect(root: Path, weights: str = "best") -> tuple[list[dict], list[str]]:
+    """One row per (game, model) found below ``root``, and warnings about everything left out.
+
+    Sources are paths relative to ``root``. A row is one evaluation (both conditions from the same file) of the chosen ``weights``
+    (``best``: the best-validation checkpoint, the default; ``final``: the end of training;
+    ``any``: best, else final, else unrecorded), joined with the training run whose checkpoint
+    it scored (matched by the checkpoint path), never with another run. When several
+    evaluations qualify, the choice does not depend on file times: the paper's protocol
+    (no label) first, then the most episodes, then the first path in sort order. Rows list the
+    files they came from (``eval_source``, ``train_source``).
+    """
+    if weights not in (*WEIGHTS[:2], "any"):
+        raise ValueError(f"weights must be best, final or any, got {weights!r}")
+    evals, runs, skipped, warns = _read(root)
+    allowed = WEIGHTS if weights == "any" else (weights,)
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for e in evals:
+        if e["weights"] not in allowed:
+            warns.append(f"skipped the {e['weights']}-weights evaluation of {e['game']} {e['model']} in {e['source']} "
+                         f"(reporting {weights} weights; --weights {'final' if e['weights'] == 'final' else 'any'} "
+                         "reports it)")
+            continue
+        groups.setdefault((e["game"], e["model"]), []).append(e)
+    rows = []
+    for (game, model), cands in groups.items():
+        cands.sort(key=lambda e: (WEIGHTS.index(e["weights"]) if e["weights"] in WEIGHTS else 9,
+                                  bool(e["label"]), -_episodes(e), e["source"]))
+        e = cands[0]
+        for other in cands[1:]:
+            warns.append(f"skipped {other['source']} for {game} {model}: {e['source']} was chosen "
+                         f"({e['weights']} weights, {_episodes(e)} episodes{', labelled' if e['label'] else ''})")
+        run = e.get("run") or next((r for r in runs if r["game"] == game and r["model"] == model and e["checkpoint"]
+                                    and e["checkpoint"] in r["checkpoints"].values()), None)
+        row = {"game": game, "model": model, "weights": e["weights"], "epoch": e.get("epoch"),
+               "checkpoint": e["checkpoint"], "eval_source": e["source"], "player": e["player"]}
+        for c in ("interpolatory", "extrapolatory"):
+            v = e["entry"].get(c)
+            if isinstance(v, dict):
+                row[f"{c}_mean"] = 100 * v["mean"]
+                row[f"{c}_se2"] = 100 * v["se2"]
+                row[f"{c}_episodes"] = v["episodes"]
+        labels = []
+        if run is not None:
+            r = run["results"]
+            row["train_source"] = run["source"]
             for k in ("train_samples", "val_samples", "train_trajectories"):
-                if k in ds:
-                    row[k] = ds[k]
-            if "skipped" in v:
-                row["skipped"] = v["skipped"]
-            if "val_acc_best" in v and v["val_acc_best"] is not None:
-                row["val_acc_best"] = 100 * v["val_acc_best"]
-            key = (row["game"], model)
-            prev = rows.get(key, {})
+                if k in (r.get("dataset") or {}):
+                    row[k] = r["dataset"][k]
+            if r.get("val_acc_best") is not None:
+                row["val_acc_best"] = 100 * r["val_acc_best"]
             # Training and evaluation each name their own departures from the paper; keep both.
-            parts = [x for lab in (prev.get("label"), row["label"]) if lab for x in lab.split("; ")]
-            row["label"] = "; ".join(dict.fromkeys(parts))
-            rows[key] = {**prev, **{k: x for k, x in row.items() if x is not None}}
-    return sorted(rows.values(), key=lambda r: (r["game"], list(MODELS).index(r["model"]) if r["model"] in MODELS else 9))
+            labels.append(run["label"])
+        else:
+            warns.append(f"{game} {model}: no training results.json below {root} names checkpoint {e['checkpoint']}; "
+                         "the row has no training counts")
+        labels.append(e["label"])
+        row["label"] = "; ".join(dict.fromkeys(x for lab in labels if lab for x in lab.split("; ")))
+        rows.append(row)
+    covered = {(r["game"], r["model"]) for r in rows}
+    for s in skipped:
+        if (s["game"], s["model"]) not in covered:
+            rows.append({"game": s["game"], "model": s["model"], "skipped": s["reason"], "eval_source": s["source"]})
+    order = list(MODELS)
+    rows.sort(key=lambda r: (r["game"] or "", order.index(r["model"]) if r["model"] in order else 9))
+    return rows, warns
 
 
 def _cell(row: dict, c: str) -> str:
     return f"{row[c + '_mean']:.1f} ± {row[c + '_se2']:.1f}" if c + "_mean" in row else "—"
 
 
-def markdown(rows: list[dict]) -> str:
-    out = ["| Game | Model | Interp. ours | Interp. paper | Extrap. ours | Extrap. paper | Train/val stacks (ours) | Train/val stacks (paper) | Player |",
-           "|---|---|---|---|---|---|---|---|---|"]
+def markdown(rows: list[dict], warnings: list[str] = ()) -> str:
+    out = ["| Game | Model | Weights | Interp. ours | Interp. paper | Extrap. ours | Extrap. paper | Train/val stacks (ours) | Train/val stacks (paper) | Player |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
     skipped = sorted({r["game"] for r in rows if "skipped" in r and "interpolatory_mean" not in r})
     for r in rows:
         if r["game"] in skipped:
@@ -71,12 +152,19 @@ def markdown(rows: list[dict]) -> str:
         t1 = TABLE1.get(r["game"])
         ours_n = f"{r['train_samples']:,} / {r['val_samples']:,}" if "train_samples" in r else "—"
         out.append(
-            f"| {r['game']} | {r['model']} | {_cell(r, 'interpolatory')} | {paper[0] if paper else '—'} | "
+            f"| {r['game']} | {r['model']} | {r.get('weights', '—')} | {_cell(r, 'interpolatory')} | {paper[0] if paper else '—'} | "
             f"{_cell(r, 'extrapolatory')} | {paper[1] if paper else '—'} | {ours_n} | "
             f"{f'{t1[0]:,} / {t1[1]:,}' if t1 else '—'} | {r.get('player', '')}{' (reduced: ' + r['label'] + ')' if r.get('label') else ''} |"
         )
     if skipped:
         out += ["", f"Not run, no player available (nothing was substituted): {', '.join(skipped)}."]
+    shown = [r for r in rows if r["game"] not in skipped]
+    if shown:
+        out += ["", "Sources (evaluation; training run):", ""]
+        out += [f"- {r['game']} {r['model']}: {r['eval_source']}; {r.get('train_source', 'no training run found')}"
+                for r in shown]
+    if warnings:
+        out += ["", "Left out:", ""] + [f"- {w}" for w in warnings]
     return "\n".join(out) + "\n"
 
 
@@ -119,12 +207,15 @@ def fig3(root: Path) -> tuple[Path, Path]:
     return png, cs
 
 
-def write_report(root: Path) -> tuple[Path, Path]:
-    rows = collect(root)
+def write_report(root: Path, weights: str = "best") -> tuple[Path, Path]:
+    """Write ``table3.md`` and ``table3.csv`` in ``root``; warnings about skipped results go to the log."""
+    rows, warns = collect(root, weights)
+    for w in warns:
+        log.warning(w)
     if not rows:
-        raise FileNotFoundError(f"no results.json below {root}")
+        raise FileNotFoundError(f"no {weights}-weights results below {root}" + (f" ({len(warns)} left out, see above)" if warns else ""))
     md, cs = root / "table3.md", root / "table3.csv"
-    md.write_text(markdown(rows))
+    md.write_text(markdown(rows, warns))
     keys = sorted({k for r in rows for k in r})
     with open(cs, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=keys)
@@ -137,14 +228,18 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("folder", type=Path, help="a run folder or a multirun folder")
     ap.add_argument("--fig3", action="store_true", help="plot Fig. 3 (accuracy vs training trajectories) instead")
+    ap.add_argument("--weights", choices=["best", "final", "any"], default="best",
+                    help="which evaluations make the rows: of the best-validation checkpoint (default), of the "
+                         "end of training, or the best available")
     args = ap.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s: %(message)s")
     try:
         if args.fig3:
             png, cs = fig3(args.folder)
             print(f"wrote {png} and {cs}")
             print(cs.read_text())
             return
-        md, _ = write_report(args.folder)
+        md, _ = write_report(args.folder, args.weights)
     except FileNotFoundError as e:
         sys.exit(str(e))
     print(md.read_text())

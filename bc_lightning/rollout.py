@@ -19,8 +19,11 @@ from bc_lightning.players.base import Player
 
 log = logging.getLogger(__name__)
 
-#: An observer maps the batch of observations uint8 (n_envs, 4, 84, 84) to int64 (n_envs,).
-Observer = Callable[[np.ndarray], np.ndarray]
+#: An observer maps the batch of observations uint8 (n_envs, 4, 84, 84) and the slots' keys
+#: int64 (n_envs, 2) to actions int64 (n_envs,). A key is (episode seed, step within the
+#: episode) for an active slot and (-1, -1) for an idle one, so that an observer that needs
+#: randomness can derive it from the episode and step alone, never from the batch layout.
+Observer = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
 @dataclass(frozen=True)
@@ -107,7 +110,10 @@ def rollout(
         # Inactive slots hold stale observations; the batch keeps its size so that a slot's
         # result never depends on how many neighbours are still playing.
         selected[:] = player.act(obs)
-        extra = {k: f(obs) for k, f in observers.items()}
+        keys = np.full((env.n_envs, 2), -1, np.int64)
+        for i in active:
+            keys[i] = (episodes[i].spec.seed, len(episodes[i].selected))
+        extra = {k: f(obs, keys) for k, f in observers.items()}
         for i in active:
             ep = episodes[i]
             if keep_frames:

@@ -106,8 +106,9 @@ plt.xlabel("PC 1 (σ)"); plt.ylabel("PC 2 (σ)"); plt.title("predicted action ov
 from bc_lightning.paper import TABLE3
 from IPython.display import Markdown, display
 res_dir = Path(os.environ.get("BC_RESULTS", REPO / "results"))
-rows = collect(res_dir)
-display(Markdown(markdown(rows)))'''),
+# Each row is one evaluation, of the best checkpoint where one was evaluated (else the end of training).
+rows, left_out = collect(res_dir, weights="any")
+display(Markdown(markdown(rows, left_out)))'''),
         ("code", '''ours = [r for r in rows if "interpolatory_mean" in r]
 if ours:
     x = np.arange(len(ours)); fig, ax = plt.subplots(figsize=(max(6, len(ours)), 3.5))

@@ -66,6 +66,28 @@ def test_same_seeds_same_per_episode_accuracies(breakout_player):
     assert [r["accuracy"] for r in a] == [r["accuracy"] for r in b]
 
 
+def test_vae_scores_do_not_depend_on_envs_neighbours_or_global_rng(breakout_player):
+    """A sampling imitator's noise comes from (episode seed, step, name): n_envs 1 or 8, alone or
+    beside two others, the per-episode accuracies are identical, and torch's RNG is untouched."""
+    from bc_lightning.models import CNNImitator, CombinedVAE, SeparateVAE
+
+    torch.manual_seed(0)
+    model = CombinedVAE(n_actions=4, game="Breakout")  # untrained: its actions hinge on the sampled z
+    others = {"separate": SeparateVAE(n_actions=4, game="Breakout"), "cnn": CNNImitator(n_actions=4, game="Breakout")}
+    cond = Condition(name="interpolatory", episodes=6, conditions=((0, 2), (20, 1)), seed=777, max_steps=120)
+
+    def accs(imitators, n_envs, name="combined"):
+        before = torch.get_rng_state()
+        res = evaluate(breakout_player, imitators, "Breakout", cond, n_envs=n_envs)
+        assert torch.equal(torch.get_rng_state(), before), "evaluation leaves the global RNG alone"
+        return [r["accuracy"] for r in res[name]["per_episode"]]
+
+    alone8 = accs({"combined": model}, 8)
+    assert accs({"combined": model}, 1) == alone8
+    assert accs({"separate": others["separate"], "combined": model, "cnn": others["cnn"]}, 8) == alone8
+    assert accs({"other": model}, 8, "other") != alone8, "the noise matters, so the checks above could fail"
+
+
 def test_seed_overlap_refused_or_forced():
     data_seeds = {s.seed for s in Protocol().specs()}
     clash = Condition(name="interpolatory", episodes=5, conditions=((0, 1),), seed=0)  # the data's own seed
@@ -120,10 +142,68 @@ def test_evaluate_command_refuses_wrong_checkpoint_then_runs(tmp_path, breakout_
 
     from bc_lightning.report import write_report
 
-    md, cs = write_report(tmp_path)
+    # These checkpoints were saved by hand: no ModelCheckpoint state says which weights they hold.
+    assert {v["weights"] for v in res["imitators"].values()} == {"unknown"}
+    with pytest.raises(FileNotFoundError, match="no best-weights results"):
+        write_report(tmp_path)
+    md, cs = write_report(tmp_path, weights="any")
     text = md.read_text()
-    assert "| Breakout | combined |" in text and "85.8" in text and "| Breakout | cnn |" in text
+    assert "| Breakout | combined | unknown |" in text and "85.8" in text and "| Breakout | cnn | unknown |" in text
     # A reduced evaluation can never pass for the paper's: the row names what was reduced.
     assert ("(reduced: interpolatory episodes 3 (paper 300); extrapolatory episodes 2 (paper 300); "
             "extrapolatory capped at 200 steps per episode)") in text
     assert json.loads((tmp_path / "results.json").read_text())["game"] == "Breakout"
+
+
+def _write(path, obj):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(obj))
+
+
+def test_report_picks_best_deterministically_never_mixes_runs_and_lists_sources(tmp_path):
+    import os
+
+    from bc_lightning.report import collect, write_report
+
+    def cond(mean, episodes, weights=None):
+        return {"mean": mean, "se2": 0.01, "episodes": episodes, **({"weights": weights} if weights else {})}
+
+    def run(name, samples, evaluated):
+        ck = {"best": f"/elsewhere/{name}/checkpoints/best-epoch03.ckpt", "last": f"/elsewhere/{name}/checkpoints/last.ckpt"}
+        r = {"game": "Breakout", "model": "combined", "player": {"name": "p"}, "checkpoints": ck,
+             "dataset": {"train_samples": samples, "val_samples": 10, "train_trajectories": 240}, "val_acc_best": 0.9}
+        if evaluated:  # the end-of-fit callback's evaluation of the final weights
+            r |= {"interpolatory": cond(0.5, 300, "final"), "extrapolatory": cond(0.4, 300, "final")}
+        _write(tmp_path / name / "results.json", r)
+        return ck
+
+    a, b = run("runA", 100, True), run("runB", 200, False)
+
+    def evaluation(name, ck, means, episodes, label=None):
+        _write(tmp_path / name / "results.json", {"game": "Breakout", "player": {"name": "p"}, "label": label,
+               "imitators": {"combined": {"model": "combined", "checkpoint": ck, "weights": "best", "epoch": 3,
+                                          "interpolatory": cond(means[0], episodes),
+                                          "extrapolatory": cond(means[1], episodes)}}})
+
+    evaluation("evalA", a["best"], (0.8, 0.7), 300)
+    evaluation("evalB", b["best"], (0.6, 0.55), 12, label="interpolatory episodes 12 (paper 300)")
+    outs = []
+    for order in (["evalA", "evalB", "runA", "runB"], ["runB", "runA", "evalB", "evalA"]):
+        for k, name in enumerate(order):  # file times must not matter
+            os.utime(tmp_path / name / "results.json", (1e9 + k, 1e9 + k))
+        outs.append(collect(tmp_path))
+    assert outs[0] == outs[1]
+    (row,), warns = outs[0]
+    assert row["weights"] == "best" and row["interpolatory_mean"] == 80.0 and row["extrapolatory_mean"] == 70.0
+    assert row["train_samples"] == 100, "the training counts come from the run whose checkpoint was scored"
+    assert row["eval_source"] == "evalA/results.json" and row["train_source"] == "runA/results.json"
+    assert any("final-weights evaluation" in w and "runA" in w for w in warns)
+    assert any(w.startswith("skipped evalB/results.json") for w in warns)
+
+    (final,), _ = collect(tmp_path, "final")
+    assert (final["weights"], final["interpolatory_mean"], final["train_samples"]) == ("final", 50.0, 100)
+    assert final["eval_source"] == final["train_source"] == "runA/results.json"
+
+    text = write_report(tmp_path)[0].read_text()
+    assert "| Breakout | combined | best | 80.0 ± 1.0 |" in text
+    assert "- Breakout combined: evalA/results.json; runA/results.json" in text and "Left out:" in text

@@ -58,6 +58,12 @@ def test_quick_combined_end_to_end_with_tensorboard(tmp_path, cache):
             assert k in saved[c]
     assert saved["interpolatory"]["episodes"] == 6 and saved["extrapolatory"]["episodes"] == 3
     assert Path(saved["checkpoints"]["last"]).is_file() and Path(saved["checkpoints"]["best"]).is_file()
+    from bc_lightning.models import checkpoint_provenance
+
+    # Every evaluation says which weights it scored: the callback the final ones; the files say theirs.
+    assert saved["interpolatory"]["weights"] == saved["extrapolatory"]["weights"] == "final"
+    assert checkpoint_provenance(saved["checkpoints"]["best"])["weights"] == "best"
+    assert checkpoint_provenance(saved["checkpoints"]["last"]) == {"weights": "final", "epoch": 0, "global_step": saved["global_steps"]}
     assert (tmp_path / "eval_per_episode.csv").read_text().count("\n") == 1 + 6 + 3
     assert res["val_acc_final"] == saved["val_acc_final"]
 

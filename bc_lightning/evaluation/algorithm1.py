@@ -13,6 +13,7 @@ import csv
 import logging
 import time
 import warnings
+import zlib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -73,11 +74,34 @@ def check_seeds(cond: Condition, training_seeds: Iterable[int], *, force: bool =
         log.warning(msg)
 
 
-def imitator_observer(model: torch.nn.Module):
-    """Wrap an imitator (anything with ``predict_actions``) as a rollout observer."""
+def imitator_noise(keys: np.ndarray, name: str, dim: int) -> np.ndarray:
+    """The standard-normal noise of an imitator that samples, float32 (n_envs, dim).
 
-    def observe(obs: np.ndarray) -> np.ndarray:
-        return model.predict_actions(torch.from_numpy(obs)).cpu().numpy()
+    Row i derives from (episode seed, step) = ``keys[i]`` and the imitator's ``name`` only, so a
+    prediction gets the same noise whatever the number of envs, the slot, the other imitators
+    evaluated alongside, or the state of torch's global RNG (which is never touched). Idle slots
+    (key -1) get zeros; their predictions are discarded.
+    """
+    tag = zlib.crc32(name.encode())
+    out = np.zeros((len(keys), dim), np.float32)
+    for i, (seed, step) in enumerate(keys.tolist()):
+        if seed >= 0:
+            out[i] = np.random.default_rng([seed, step, tag]).standard_normal(dim, dtype=np.float32)
+    return out
+
+
+def imitator_observer(model: torch.nn.Module, name: str = "imitator"):
+    """Wrap an imitator (anything with ``predict_actions``) as a rollout observer.
+
+    An imitator with a ``noise_dim`` (the VAEs sampling z) gets :func:`imitator_noise` for ``name``.
+    """
+    dim = int(getattr(model, "noise_dim", 0))
+
+    def observe(obs: np.ndarray, keys: np.ndarray) -> np.ndarray:
+        x = torch.from_numpy(obs)
+        if dim:
+            return model.predict_actions(x, torch.from_numpy(imitator_noise(keys, name, dim))).cpu().numpy()
+        return model.predict_actions(x).cpu().numpy()
 
     return observe
 
@@ -106,14 +130,14 @@ def evaluate(
         if got != na:
             raise ValueError(f"imitator {name!r} predicts {got} actions, but {game} has {na}.")
     check_seeds(cond, training_seeds, force=force)
-    # The VAE imitators predict from a sampled z: fix the noise so a rerun gives the same numbers.
-    torch.manual_seed(cond.seed)
+    # The VAE imitators predict from a sampled z: each gets its own noise from (episode seed,
+    # step, name), so no run setting changes a number and training's RNG is left alone.
     env = make_vec_env(game, min(n_envs, cond.episodes), workers=workers, sticky_p=cond.sticky_p,
                       terminal_on_life_loss=cond.terminal_on_life_loss, max_steps=cond.max_steps)
     episodes: list[Episode] = []
     t0 = time.time()
     steps = rollout(env, player, cond.protocol().specs(), episodes.append,
-                    observers={k: imitator_observer(m) for k, m in imitators.items()}, keep_frames=False)
+                    observers={k: imitator_observer(m, k) for k, m in imitators.items()}, keep_frames=False)
     wall = time.time() - t0
     env.close()
     episodes.sort(key=lambda e: e.spec.index)

@@ -45,6 +45,9 @@ def log_condition(trainer: L.Trainer, prefix: str, res: dict, labels: list[str],
 class Algorithm1Callback(L.Callback):
     """Evaluate the module being trained by playing (Algorithm 1).
 
+    It scores the weights the module holds when fit ends (the last epoch's, not the best
+    checkpoint's), and says so: every condition's result carries ``"weights": "final"``.
+
     Args:
         player: the player that drives the game (the one the data came from).
         game: the game's name.
@@ -80,9 +83,11 @@ class Algorithm1Callback(L.Callback):
         for cond in conds:
             res = evaluate(self.player, {name: pl_module}, self.game, cond, n_envs=self.n_envs,
                            workers=self.workers, training_seeds=seeds, force=self.force)[name]
+            res = {**res, "weights": "final", "epoch": int(trainer.current_epoch), "global_step": int(trainer.global_step)}
             log_condition(trainer, f"{prefix}/{cond.name}", res, self._labels, trainer.global_step)
-            log.info("%s %s: %.2f%% +- %.2f (%d episodes, %d steps, %.0f s)", prefix, cond.name, 100 * res["mean"],
-                     100 * res["se2"], res["episodes"], res["steps"], res["wall_time_s"])
+            log.info("%s %s, final weights (epoch %d): %.2f%% +- %.2f (%d episodes, %d steps, %.0f s)", prefix,
+                     cond.name, trainer.current_epoch, 100 * res["mean"], 100 * res["se2"], res["episodes"],
+                     res["steps"], res["wall_time_s"])
             out[cond.name] = res
         return out
 

@@ -69,6 +69,27 @@ def load_imitator(
     return model
 
 
+def checkpoint_provenance(path: str | Path) -> dict:
+    """Which weights a Lightning checkpoint holds, from the ModelCheckpoint states saved in it.
+
+    Returns ``{"weights": "best" | "final" | "unknown", "epoch": int | None, "global_step": int | None}``:
+    ``best`` when the file is the one a monitored ModelCheckpoint (``val/acc``) kept as its best,
+    ``final`` when it is the end-of-epoch save of the unmonitored one (``last.ckpt``, the latest
+    epoch), ``unknown`` when the file records neither (a checkpoint saved by hand, or renamed).
+    """
+    path = Path(path)
+    ckpt = torch.load(path, map_location="cpu", weights_only=True, mmap=True)
+    weights = "unknown"
+    for key, state in (ckpt.get("callbacks") or {}).items():
+        if not str(key).startswith("ModelCheckpoint") or not isinstance(state, dict):
+            continue
+        # Lightning sets best_model_path to the file it is about to write before writing it.
+        if Path(str(state.get("best_model_path") or "")).name == path.name:
+            weights = "best" if state.get("monitor") else "final"
+            break
+    return {"weights": weights, "epoch": ckpt.get("epoch"), "global_step": ckpt.get("global_step")}
+
+
 __all__ = [
     "MODELS",
     "CNNImitator",
@@ -76,6 +97,7 @@ __all__ = [
     "ImitatorModule",
     "SeparateVAE",
     "StageCheckpoint",
+    "checkpoint_provenance",
     "get_model_class",
     "load_imitator",
 ]

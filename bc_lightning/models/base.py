@@ -127,16 +127,25 @@ class ImitatorModule(L.LightningModule):
         """uint8 (N, 4, 84, 84) -> action logits float (N, n_actions)."""
         raise NotImplementedError
 
-    def predict_actions(self, obs: Tensor) -> Tensor:
+    @property
+    def noise_dim(self) -> int:
+        """Size of the standard-normal noise one prediction consumes per sample (0: deterministic)."""
+        return 0
+
+    def predict_actions(self, obs: Tensor, noise: Tensor | None = None) -> Tensor:
         """Greedy actions: uint8 (N, 4, 84, 84) -> int64 (N,), in eval mode without gradients.
 
-        The previous train/eval mode is restored afterwards.
+        ``noise``: float (N, :attr:`noise_dim`), the standard-normal draws of a model that samples
+        (the VAEs' z); ignored by deterministic models. Without it a sampling model draws from
+        torch's global RNG. The previous train/eval mode is restored afterwards.
         """
         was_training = self.training
         self.eval()
         try:
             with torch.no_grad():
-                return self(obs.to(self.device)).argmax(dim=1)
+                obs = obs.to(self.device)
+                logits = self(obs, noise) if self.noise_dim else self(obs)
+                return logits.argmax(dim=1)
         finally:
             self.train(was_training)
 
@@ -209,10 +218,18 @@ class VAEImitatorModule(ImitatorModule):
         z = sample_z(mean, logvar)
         return mean, logvar, z, self.decoder(z)
 
-    def forward(self, obs: Tensor) -> Tensor:
-        """uint8 (N, 4, 84, 84) -> logits (N, n_actions), from the sampled z unless ``predict_from_mean``."""
+    @property
+    def noise_dim(self) -> int:
+        """The latent size when predictions come from a sampled z, 0 with ``predict_from_mean``."""
+        return 0 if self.hparams["predict_from_mean"] else int(self.hparams["latent_dim"])
+
+    def forward(self, obs: Tensor, noise: Tensor | None = None) -> Tensor:
+        """uint8 (N, 4, 84, 84) -> logits (N, n_actions), from the sampled z unless ``predict_from_mean``.
+
+        ``noise`` float (N, latent_dim): the eps of the sample (see :func:`sample_z`).
+        """
         mean, logvar = self.encoder(self.scale(obs))
-        z = mean if self.hparams["predict_from_mean"] else sample_z(mean, logvar)
+        z = mean if self.hparams["predict_from_mean"] else sample_z(mean, logvar, noise)
         return self.predictor(z)
 
     def _keep_for_grid(self, batch_idx: int, x: Tensor, recon_logits: Tensor) -> None:

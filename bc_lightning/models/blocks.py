@@ -130,9 +130,15 @@ def kernel_l2(*modules: nn.Module) -> Tensor:
     return total
 
 
-def sample_z(mean: Tensor, logvar: Tensor) -> Tensor:
-    """Reparameterised sample z = mean + exp(0.5 * logvar) * eps, eps ~ N(0, I). Shapes (N, D)."""
-    return mean + torch.exp(0.5 * logvar) * torch.randn_like(mean)
+def sample_z(mean: Tensor, logvar: Tensor, eps: Tensor | None = None) -> Tensor:
+    """Reparameterised sample z = mean + exp(0.5 * logvar) * eps, eps ~ N(0, I). Shapes (N, D).
+
+    ``eps`` (N, D) float: the standard-normal noise to use; ``None`` draws it from torch's global
+    RNG (training, where ``seed_everything`` seeds it). Evaluation passes its own noise.
+    """
+    if eps is None:
+        eps = torch.randn_like(mean)
+    return mean + torch.exp(0.5 * logvar) * eps.to(mean.device, mean.dtype)
 
 
 class Encoder(nn.Module):
