@@ -71,6 +71,32 @@ def _resolve_ckpt(ckpt_path: str | None, out_dir: Path) -> str | None:
     return None
 
 
+def _complete_results(out_dir: Path, resume: str | None, callbacks: list) -> dict | None:
+    """The run folder's results.json when resuming ``resume`` would add nothing to it, else None.
+
+    Complete means: written for the very training state of the checkpoint (same global step),
+    with the final validation metrics, and with every configured Algorithm-1 condition at its
+    configured episode count.
+    """
+    p = out_dir / "results.json"
+    if resume is None or not p.is_file():
+        return None
+    import torch
+
+    try:
+        prev = json.loads(p.read_text())
+    except json.JSONDecodeError:
+        return None
+    step = torch.load(resume, map_location="cpu", weights_only=True, mmap=True).get("global_step")
+    if prev.get("val_acc_final") is None or not prev.get("metrics") or prev.get("global_steps") != step:
+        return None
+    for c in callbacks:
+        for cond in getattr(c, "conditions", None) or []:
+            if (prev.get(cond.name) or {}).get("episodes") != cond.episodes:
+                return None
+    return prev
+
+
 def train(cfg: DictConfig) -> dict:
     """Run the whole pipeline for one (game, model) and return the metrics dict."""
     import lightning as L
@@ -112,10 +138,27 @@ def train(cfg: DictConfig) -> dict:
     logger = instantiate(cfg.logger) if cfg.get("logger") else False
     # A multi-stage model (the Separate VAE) knows how many epochs it needs in all.
     max_epochs = int(getattr(model, "total_epochs", None) or cfg.trainer.max_epochs)
+    resume = _resolve_ckpt(cfg.get("ckpt_path"), out_dir)
+    done = _complete_results(out_dir, resume, callbacks)
+    if done is not None:
+        # Resuming a finished run must never replace its results with emptier ones.
+        log.info("%s is complete for %s: nothing to resume", out_dir / "results.json", resume)
+        return done
     trainer = instantiate(cfg.trainer, callbacks=callbacks, logger=logger, max_epochs=max_epochs)
-    trainer.fit(model, datamodule=dm, ckpt_path=_resolve_ckpt(cfg.get("ckpt_path"), out_dir))
+    trainer.fit(model, datamodule=dm, ckpt_path=resume)
+    if "val/acc" not in trainer.callback_metrics:
+        # Nothing was left to train (a finished run resumed, e.g. one killed during its final
+        # evaluation): validate the final weights so that results.json has them.
+        log.info("no training left in %s: validating the final weights", resume)
+        trainer.validate(model, datamodule=dm, verbose=False)
 
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items() if v.numel() == 1}
+    prev_p = out_dir / "results.json"
+    if resume is not None and prev_p.is_file():
+        try:  # training metrics of the epochs before the resume stay known
+            metrics = {**(json.loads(prev_p.read_text()).get("metrics") or {}), **metrics}
+        except json.JSONDecodeError:
+            pass
     ckpts = [c for c in callbacks if isinstance(c, L.pytorch.callbacks.ModelCheckpoint)]
     ckpt_cb = next((c for c in ckpts if c.monitor), None)      # best by val/acc
     last_cb = next((c for c in ckpts if not c.monitor), None)  # end of the latest epoch

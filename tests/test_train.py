@@ -139,6 +139,29 @@ def test_killed_run_resumes_with_ckpt_path_last(tmp_path, cache):
     assert not list(last.parent.glob("last-v*.ckpt"))
 
 
+def test_resuming_a_finished_run_never_empties_its_results(tmp_path, cache):
+    """A finished run resumed keeps its results; one killed during its final evaluation (last.ckpt
+    at the final epoch, no results.json yet) is completed: final validation and Algorithm 1."""
+    from bc_lightning.train import train
+
+    cfg = _cfg(tmp_path, cache, "model=cnn", "trainer.limit_train_batches=4", "eval.interpolatory.episodes=2",
+               "eval.extrapolatory.episodes=2", "ckpt_path=last")
+    first = train(cfg)
+    saved = (tmp_path / "results.json").read_bytes()
+    assert first["val_acc_final"] is not None and first["metrics"]
+    again = train(cfg)
+    assert (tmp_path / "results.json").read_bytes() == saved, "a complete result is left as it is"
+    assert again["val_acc_final"] == first["val_acc_final"]
+
+    (tmp_path / "results.json").unlink()  # the state a kill during the final evaluation leaves
+    done = train(cfg)
+    assert done["val_acc_final"] == first["val_acc_final"] and done["metrics"]["val/acc"] == first["val_acc_final"]
+    assert done["epochs_trained"] == first["epochs_trained"] and done["global_steps"] == first["global_steps"]
+    for c in ("interpolatory", "extrapolatory"):
+        assert done[c]["episodes"] == 2 and done[c]["mean"] == first[c]["mean"]
+    assert json.loads((tmp_path / "results.json").read_text())["val_acc_final"] == first["val_acc_final"]
+
+
 def test_ddp_two_cpu_ranks_train_disjoint_shards(tmp_path, cache):
     from types import SimpleNamespace
 
