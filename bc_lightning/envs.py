@@ -41,12 +41,15 @@ gym.register_envs(ale_py)
 FRAME_SHAPE = (84, 84)
 STACK = 4
 
-#: Games whose emulation does not depend on the ALE's own RNG seed (with sticky actions off in
-#: ALE, as here). For them a new trajectory re-seeds only the env's numpy RNG (the no-op count)
-#: instead of reloading the ROM, which costs about a quarter second. The result is bit-identical
-#: to a full seeded reset; tests/test_envs.py proves it for every game listed. BeamRider is not
-#: listed: its frames depend on the ALE seed, so it always gets the full reset.
-FAST_RESEED_GAMES = frozenset({"Breakout", "Enduro", "MsPacman", "Pong", "Qbert", "Seaquest", "SpaceInvaders"})
+#: Games whose emulation does not depend on the ALE's own RNG seed or on what the previous game
+#: left in RAM (with sticky actions off in ALE, as here). For them a new trajectory re-seeds only
+#: the env's numpy RNG (the no-op count) instead of reloading the ROM, which costs about a quarter
+#: second. The result is bit-identical to a full seeded reset, and to SB3: tests/test_envs.py
+#: plays at least 10 trajectories to their natural ends in one slot for every game listed and
+#: compares them with fresh slots and with SB3. Not listed, so always fully reset: BeamRider (its
+#: frames depend on the ALE seed) and Seaquest (its soft reset keeps some RAM bytes of the
+#: previous game, so a reused slot left SB3's trajectories after three or four of them).
+FAST_RESEED_GAMES = frozenset({"Breakout", "Enduro", "MsPacman", "Pong", "Qbert", "SpaceInvaders"})
 
 
 def make_env(game: str, *, terminal_on_life_loss: bool = True, clip_reward: bool = False) -> gym.Env:

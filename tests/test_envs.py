@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import zlib
+from pathlib import Path
+
 import numpy as np
 import pytest
 from stable_baselines3.common.env_util import make_atari_env
@@ -130,6 +133,85 @@ def test_fast_reseed_is_bit_identical_to_a_full_seeded_reset(game):
             if res.done[0]:
                 break
             assert np.array_equal(fast.obs[0, -1], frame[..., 0])
+
+
+def _trajectory(env: AtariVecEnv, seed: int, n_random: int) -> tuple[list[int], list[int], np.ndarray]:
+    """Slot 0 plays one trajectory to its natural end with seeded random selections:
+    (random actions, taken actions, stacks (L, 4, 84, 84) the player acted on)."""
+    env.begin(0, seed, n_random=n_random)
+    rng = np.random.default_rng(seed + 1)
+    stacks, taken = [env.obs[0].copy()], []
+    while env.active[0]:
+        res = env.step(rng.integers(0, env.n_actions, size=1))
+        taken.append(int(res.taken[0]))
+        if not res.done[0]:
+            stacks.append(env.obs[0].copy())
+    assert not res.truncated[0], "played to its natural end"
+    return list(env.random_actions[0]), taken, np.stack(stacks)
+
+
+def _sb3_stacks(game: str, seed: int, random_actions: list[int], taken: list[int]) -> np.ndarray:
+    """SB3's make_atari_env + VecFrameStack(4), fresh, fed the same actions: its stacks until done."""
+    sb3 = VecFrameStack(make_atari_env(f"{game}NoFrameskip-v4", n_envs=1, seed=seed), 4)
+    obs = sb3.reset()
+    for a in random_actions:
+        obs, _, _, _ = sb3.step(np.array([a]))
+    out = [obs[0].transpose(2, 0, 1).copy()]
+    for a in taken:
+        obs, _, done, _ = sb3.step(np.array([a]))
+        if done[0]:
+            break
+        out.append(obs[0].transpose(2, 0, 1).copy())
+    sb3.close()
+    return np.stack(out)
+
+
+_GAMES_SLOW_BUT_SEAQUEST = [g if g == "Seaquest" else pytest.param(g, marks=pytest.mark.slow) for g in sorted(GAMES)]
+
+
+@pytest.mark.parametrize("game", _GAMES_SLOW_BUT_SEAQUEST)
+def test_a_reused_slot_plays_what_fresh_slots_and_sb3_play(game):
+    """One slot plays trajectories back to back, each to its natural end with life-loss terminals
+    (the protocol): every one equals a fresh slot's and SB3's, so any trajectory can be
+    regenerated alone. Seaquest (12 in a row) runs by default; every game with ``-m slow``."""
+    from bc_lightning.data.protocol import derive_seed
+
+    reused = AtariVecEnv(game, 1, sticky_p=0.25)
+    for k in range(12 if game == "Seaquest" else 10):
+        seed, n_random = derive_seed(0, k), (0, 30)[k % 2]
+        rand, taken, stacks = _trajectory(reused, seed, n_random)
+        fresh = AtariVecEnv(game, 1, sticky_p=0.25)
+        f_rand, f_taken, f_stacks = _trajectory(fresh, seed, n_random)
+        fresh.close()
+        assert (rand, taken) == (f_rand, f_taken) and np.array_equal(stacks, f_stacks), f"trajectory {k + 1}: reused slot != fresh slot"
+        assert np.array_equal(stacks, _sb3_stacks(game, seed, rand, taken)), f"trajectory {k + 1}: != SB3"
+    reused.close()
+
+
+class _ObsHashPlayer:
+    """Actions that depend on the observation alone, like a real policy's (any game, no weights)."""
+
+    name = "obs-hash"
+
+    def __init__(self, n_actions: int) -> None:
+        self.n_actions = n_actions
+        self.identity = f"obs-hash-{n_actions}"
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return np.array([zlib.crc32(o.tobytes()) % self.n_actions for o in obs], np.int64)
+
+
+@pytest.mark.parametrize("game", _GAMES_SLOW_BUT_SEAQUEST)
+def test_dataset_is_the_same_with_1_and_8_envs(game, tmp_path):
+    """n_envs=1 plays all 8 trajectories in one reused slot; n_envs=8 gives each a fresh slot."""
+    from bc_lightning.data.generate import ensure_dataset
+    from bc_lightning.data.protocol import Protocol
+
+    player = _ObsHashPlayer(GAMES[game])
+    protocol = Protocol(trajectories=8, conditions=((0, 1), (30, 1)), max_steps=1000)
+    one, _ = ensure_dataset(game, player, protocol, tmp_path / "one", n_envs=1)
+    eight, _ = ensure_dataset(game, player, protocol, tmp_path / "eight", n_envs=8)
+    assert (Path(one.root) / "manifest.json").read_bytes() == (Path(eight.root) / "manifest.json").read_bytes()
 
 
 def _play(env, specs, player=None):
