@@ -46,7 +46,8 @@ class Algorithm1Callback(L.Callback):
     """Evaluate the module being trained by playing (Algorithm 1).
 
     It scores the weights the module holds when fit ends (the last epoch's, not the best
-    checkpoint's), and says so: every condition's result carries ``"weights": "final"``.
+    checkpoint's), and says so: every condition's result carries ``"weights": "final"`` (periodic
+    runs: ``"current"``, the weights of the epoch that just ended).
 
     Args:
         player: the player that drives the game (the one the data came from).
@@ -83,10 +84,12 @@ class Algorithm1Callback(L.Callback):
         for cond in conds:
             res = evaluate(self.player, {name: pl_module}, self.game, cond, n_envs=self.n_envs,
                            workers=self.workers, training_seeds=seeds, force=self.force)[name]
-            res = {**res, "weights": "final", "epoch": int(trainer.current_epoch), "global_step": int(trainer.global_step)}
+            # Periodic runs score the weights of the epoch that just ended, the last run the final ones.
+            weights = "final" if prefix == "eval" else "current"
+            res = {**res, "weights": weights, "epoch": int(trainer.current_epoch), "global_step": int(trainer.global_step)}
             log_condition(trainer, f"{prefix}/{cond.name}", res, self._labels, trainer.global_step)
-            log.info("%s %s, final weights (epoch %d): %.2f%% +- %.2f (%d episodes, %d steps, %.0f s)", prefix,
-                     cond.name, trainer.current_epoch, 100 * res["mean"], 100 * res["se2"], res["episodes"],
+            log.info("%s %s, %s weights (epoch %d): %.2f%% +- %.2f (%d episodes, %d steps, %.0f s)", prefix,
+                     cond.name, weights, trainer.current_epoch, 100 * res["mean"], 100 * res["se2"], res["episodes"],
                      res["steps"], res["wall_time_s"])
             out[cond.name] = res
         return out
