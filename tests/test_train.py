@@ -58,6 +58,12 @@ def test_quick_combined_end_to_end_with_tensorboard(tmp_path, cache):
             assert k in saved[c]
     assert saved["interpolatory"]["episodes"] == 6 and saved["extrapolatory"]["episodes"] == 3
     assert Path(saved["checkpoints"]["last"]).is_file() and Path(saved["checkpoints"]["best"]).is_file()
+    from bc_lightning.models import checkpoint_provenance
+
+    # Every evaluation says which weights it scored: the callback the final ones; the files say theirs.
+    assert saved["interpolatory"]["weights"] == saved["extrapolatory"]["weights"] == "final"
+    assert checkpoint_provenance(saved["checkpoints"]["best"])["weights"] == "best"
+    assert checkpoint_provenance(saved["checkpoints"]["last"]) == {"weights": "final", "epoch": 0, "global_step": saved["global_steps"]}
     assert (tmp_path / "eval_per_episode.csv").read_text().count("\n") == 1 + 6 + 3
     assert res["val_acc_final"] == saved["val_acc_final"]
 
@@ -131,6 +137,29 @@ def test_killed_run_resumes_with_ckpt_path_last(tmp_path, cache):
     assert (ckpt["epoch"], ckpt["global_step"]) == (2, 3 * 8)
     assert res["checkpoints"]["last"] == str(last)
     assert not list(last.parent.glob("last-v*.ckpt"))
+
+
+def test_resuming_a_finished_run_never_empties_its_results(tmp_path, cache):
+    """A finished run resumed keeps its results; one killed during its final evaluation (last.ckpt
+    at the final epoch, no results.json yet) is completed: final validation and Algorithm 1."""
+    from bc_lightning.train import train
+
+    cfg = _cfg(tmp_path, cache, "model=cnn", "trainer.limit_train_batches=4", "eval.interpolatory.episodes=2",
+               "eval.extrapolatory.episodes=2", "ckpt_path=last")
+    first = train(cfg)
+    saved = (tmp_path / "results.json").read_bytes()
+    assert first["val_acc_final"] is not None and first["metrics"]
+    again = train(cfg)
+    assert (tmp_path / "results.json").read_bytes() == saved, "a complete result is left as it is"
+    assert again["val_acc_final"] == first["val_acc_final"]
+
+    (tmp_path / "results.json").unlink()  # the state a kill during the final evaluation leaves
+    done = train(cfg)
+    assert done["val_acc_final"] == first["val_acc_final"] and done["metrics"]["val/acc"] == first["val_acc_final"]
+    assert done["epochs_trained"] == first["epochs_trained"] and done["global_steps"] == first["global_steps"]
+    for c in ("interpolatory", "extrapolatory"):
+        assert done[c]["episodes"] == 2 and done[c]["mean"] == first[c]["mean"]
+    assert json.loads((tmp_path / "results.json").read_text())["val_acc_final"] == first["val_acc_final"]
 
 
 def test_ddp_two_cpu_ranks_train_disjoint_shards(tmp_path, cache):
