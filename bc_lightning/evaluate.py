@@ -14,6 +14,7 @@ import hydra
 from omegaconf import DictConfig
 
 from bc_lightning import conf_dir
+from bc_lightning.config_checks import check_evaluate, cli_errors, run_cli
 from bc_lightning.paper import protocol_deviations
 
 log = logging.getLogger(__name__)
@@ -38,6 +39,7 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
 
     from bc_lightning.evaluation.algorithm1 import (
         Condition,
+        check_seeds,
         confusion_figure,
         evaluate,
         summary_row,
@@ -47,9 +49,8 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
     from bc_lightning.games import check_game, n_actions
     from bc_lightning.models import load_imitator
 
+    check_evaluate(cfg)
     game = check_game(cfg.game.name)
-    if not cfg.checkpoints:
-        raise ValueError("give the imitators to evaluate: checkpoints=[path/a.ckpt,path/b.ckpt]")
     imitators, paths = {}, {}
     for p in cfg.checkpoints:  # every checkpoint is checked before the first episode is played
         m = load_imitator(p, game=game, n_actions=n_actions(game))
@@ -63,9 +64,11 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
     seeds = training_seeds(cfg, player)
     out_dir = Path(cfg.paths.output_dir)
     labels = action_labels(game)
+    conds = {cname: Condition.from_config(cfg.eval[cname]) for cname in cfg.conditions}
+    for cond in conds.values():  # every condition before the first episode, with the data's own seeds
+        check_seeds(cond, seeds, force=cfg.force)
     per: dict[str, dict] = {n: {} for n in imitators}
-    for cname in cfg.conditions:
-        cond = Condition.from_config(cfg.eval[cname])
+    for cname, cond in conds.items():
         res = evaluate(player, imitators, game, cond, n_envs=cfg.n_envs, workers=cfg.workers,
                        training_seeds=seeds, force=cfg.force)
         for n, r in res.items():
@@ -75,7 +78,8 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
     results = {
         "game": game,
         "player": {"name": player.name, "identity": player.identity},
-        "label": "; ".join(protocol_deviations(cfg, training=False)) or None,
+        "label": "; ".join(protocol_deviations(cfg, training=False, player=player,
+                                               conditions={c: cfg.eval[c] for c in cfg.conditions})) or None,
         "imitators": {
             n: {"model": str(imitators[n].hparams.get("model_name")), "checkpoint": paths[n],
                 **{c: summary_row(r) for c, r in per[n].items()}}
@@ -101,9 +105,10 @@ def format_table(results: dict) -> str:
 
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="evaluate")
 def main(cfg: DictConfig) -> None:
-    results = evaluate_checkpoints(cfg)
+    with cli_errors():
+        results = evaluate_checkpoints(cfg)
     print(format_table(results))
 
 
 if __name__ == "__main__":
-    main()
+    run_cli(main)

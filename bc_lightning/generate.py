@@ -9,6 +9,7 @@ import hydra
 from omegaconf import DictConfig
 
 from bc_lightning import conf_dir
+from bc_lightning.config_checks import check_generate, cli_errors, run_cli
 
 log = logging.getLogger(__name__)
 
@@ -20,6 +21,7 @@ def generate(cfg: DictConfig) -> dict:
     from bc_lightning.data.generate import ensure_dataset
     from bc_lightning.data.protocol import Protocol
 
+    check_generate(cfg)
     player = instantiate(cfg.player)
     protocol = Protocol.from_config(cfg.data.protocol)
     _, info = ensure_dataset(
@@ -46,10 +48,11 @@ def format_summary(info: dict) -> str:
 
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="generate")
 def main(cfg: DictConfig) -> None:
-    info = generate(cfg)
+    with cli_errors():
+        info = generate(cfg)
     print(format_summary(info))
     log.debug(json.dumps(info))
 
 
 if __name__ == "__main__":
-    main()
+    run_cli(main)

@@ -26,7 +26,7 @@ TABLE1: dict[str, tuple[int, int]] = {
     "SpaceInvaders": (95_489, 20_448),
 }
 
-#: The paper's protocol (SPEC sections 1, 3-5), what :func:`protocol_deviations` compares against.
+#: The paper's protocol (SPEC sections 1-5), what :func:`protocol_deviations` compares against.
 #: Kept apart from conf/'s defaults on purpose: a changed default must still show as a deviation.
 PROTOCOL = {
     "trajectories": 300,
@@ -36,15 +36,35 @@ PROTOCOL = {
     "max_steps": 27_000,
     "val_fraction": 0.2,
     "epochs": 20,
+    "batch_size": 32,
+    "precision": "fp32",
+    "player": "SB2 zoo v1.4 DQN",
     "eval": {
         "interpolatory": {"episodes": 300, "conditions": [[0, 4], [75, 1], [100, 1]]},
         "extrapolatory": {"episodes": 300, "conditions": [[150, 1]]},
     },
 }
 
+#: Table II: model -> hyperparameter -> the paper's value (the Separate VAE's stages train
+#: ``epochs`` each); ``(game, model)`` entries override them.
+HPARAMS: dict = {
+    "combined": {"lr": 1e-3, "l2": 1e-2, "alpha": 1000.0, "latent_dim": 32},
+    "cnn": {"lr": 1e-3, "l2": 1e-4},
+    "separate": {"vae_lr": 1e-4, "vae_l2": 1e-6, "pred_lr": 1e-2, "pred_l2": 1e-6, "latent_dim": 32,
+                 "vae_epochs": 20, "predictor_epochs": 20},
+    ("Pong", "cnn"): {"lr": 1e-4, "l2": 1e-8},
+}
 
 _NAMES = {"trajectories": "trajectories", "episodes": "episodes", "conditions": "start mix",
-          "sticky_p": "sticky p", "terminal_on_life_loss": "terminal on life loss"}
+          "sticky_p": "sticky p", "terminal_on_life_loss": "terminal on life loss",
+          "lr": "learning rate", "l2": "L2 weight λ", "alpha": "α", "latent_dim": "latent size",
+          "vae_lr": "VAE learning rate", "vae_l2": "VAE L2 weight λ", "pred_lr": "predictor learning rate",
+          "pred_l2": "predictor L2 weight λ", "vae_epochs": "VAE epochs", "predictor_epochs": "predictor epochs"}
+
+#: Precision values that are the paper's fp32.
+_FP32 = ("32-true", "32", 32)
+#: Player loaders (``player._target_``) -> what they give, for the label.
+_PLAYER_KINDS = {"load_embedded": "embedded PPO", "load_hub": "SB3 zoo DQN", "load_file": "file"}
 
 
 def _protocol_differences(prefix: str, ours, paper: dict, unit: str) -> list[str]:
@@ -61,12 +81,72 @@ def _protocol_differences(prefix: str, ours, paper: dict, unit: str) -> list[str
     return out
 
 
-def protocol_deviations(cfg, *, training: bool = True, evaluation: bool = True) -> list[str]:
+def _model_name(cfg) -> str | None:
+    target = str((cfg.get("model") or {}).get("_target_", ""))
+    cls = target.rsplit(".", 1)[-1]
+    return {"CombinedVAE": "combined", "CNNImitator": "cnn", "SeparateVAE": "separate"}.get(cls)
+
+
+def _training_differences(cfg) -> list[str]:
+    """Epochs, batch limits, debug mode, batch size, precision and the model's Table II values."""
+    out = []
+    if cfg.get("debug_mode"):
+        out.append(f"debug={cfg.get('debug_mode')}")
+    if cfg.get("epochs") is not None and cfg.get("epochs") != PROTOCOL["epochs"]:
+        out.append(f"epochs {cfg.get('epochs')} (paper {PROTOCOL['epochs']})")
+    trainer = cfg.get("trainer") or {}
+    model = _model_name(cfg)
+    max_epochs = trainer.get("max_epochs")
+    if (max_epochs is not None and max_epochs != cfg.get("epochs") and model != "separate"
+            and max_epochs != PROTOCOL["epochs"]):
+        out.append(f"trainer.max_epochs {max_epochs} (paper {PROTOCOL['epochs']})")
+    if trainer.get("fast_dev_run"):
+        out.append("fast_dev_run (one batch)")
+    for key in ("limit_train_batches", "limit_val_batches"):
+        v = trainer.get(key)
+        if v is not None and v != 1.0:
+            out.append(f"{key} {v} (paper: all batches)")
+    precision = trainer.get("precision")
+    if precision is not None and precision not in _FP32:
+        out.append(f"precision {precision} (paper {PROTOCOL['precision']})")
+    batch = (cfg.get("data") or {}).get("batch_size")
+    if batch is not None and batch != PROTOCOL["batch_size"]:
+        out.append(f"batch size {batch} (paper {PROTOCOL['batch_size']})")
+    if model is not None:
+        game = (cfg.get("game") or {}).get("name")
+        paper = HPARAMS[model] | HPARAMS.get((game, model), {})
+        for key, want in paper.items():
+            value = cfg.model.get(key)
+            if key.endswith("epochs"):
+                want = cfg.get("epochs", want)  # a changed ``epochs`` is named once, above
+            if value is not None and value != want:
+                out.append(f"{_NAMES[key]} {value} (paper {want:g})")
+    return out
+
+
+def player_deviation(cfg, player=None) -> str | None:
+    """The player, when it is not the paper's (the SB2 zoo v1.4 DQN per game, further trained).
+
+    A player object that sets ``paper_player = True`` is the paper's; no player this project
+    can load is, so every label names the player.
+    """
+    if player is not None and getattr(player, "paper_player", False):
+        return None
+    target = str((cfg.get("player") or {}).get("_target_", "")).rsplit(".", 1)[-1]
+    kind = _PLAYER_KINDS.get(target, target or "unknown")
+    name = getattr(player, "name", None)
+    return f"player {name or kind} (paper: {PROTOCOL['player']})"
+
+
+def protocol_deviations(cfg, *, training: bool = True, evaluation: bool = True, player=None,
+                        conditions=None) -> list[str]:
     """Every way ``cfg`` departs from the paper's protocol, as short human-readable phrases.
 
-    ``cfg`` is a composed train or evaluate config (``data``, ``eval`` and, for training,
-    ``epochs``). An empty list means the full protocol. Written into ``results.json`` as
-    ``label`` so a reduced run can never pass for a full one in Table III.
+    ``cfg`` is a composed train or evaluate config (``data``, ``eval``, ``player`` and, for
+    training, ``epochs``, ``trainer`` and ``model``). ``player``: the loaded player, if any.
+    ``conditions``: name -> evaluation condition config actually played (default: ``cfg.eval``).
+    An empty list means the full protocol. Written into ``results.json`` as ``label`` so a
+    reduced run can never pass for a full one in Table III.
     """
     data = cfg.get("data") or {}
     shared = {k: PROTOCOL[k] for k in ("sticky_p", "terminal_on_life_loss")}
@@ -77,9 +157,16 @@ def protocol_deviations(cfg, *, training: bool = True, evaluation: bool = True) 
         out.append(f"validation fraction {val_fraction} (paper {PROTOCOL['val_fraction']})")
     if data.get("train_trajectories") is not None:
         out.append(f"{data['train_trajectories']} training trajectories (paper: all of the 80% split)")
-    if training and cfg.get("epochs") is not None and cfg.get("epochs") != PROTOCOL["epochs"]:
-        out.append(f"epochs {cfg.get('epochs')} (paper {PROTOCOL['epochs']})")
+    if training:
+        out += _training_differences(cfg)
     if evaluation:
+        conds = conditions if conditions is not None else (cfg.get("eval") or {})
         for c, paper in PROTOCOL["eval"].items():
-            out += _protocol_differences(f"{c} ", (cfg.get("eval") or {}).get(c) or {}, paper | shared, "episode")
+            if c not in conds:
+                out.append(f"{c} not evaluated")
+                continue
+            out += _protocol_differences(f"{c} ", conds[c] or {}, paper | shared, "episode")
+    p = player_deviation(cfg, player)
+    if p:
+        out.append(p)
     return out

@@ -11,16 +11,19 @@ import hydra
 from omegaconf import DictConfig
 
 from bc_lightning import conf_dir
+from bc_lightning.config_checks import check_player_training, cli_errors, run_cli
 
 
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="train_player")
 def main(cfg: DictConfig) -> dict:
     from bc_lightning.players.train import train_player
 
-    card = train_player(cfg)
+    with cli_errors():
+        check_player_training(cfg)
+        card = train_player(cfg)
     print(json.dumps({k: v for k, v in card.items() if k != "scores"}, indent=2))
     return card
 
 
 if __name__ == "__main__":
-    main()
+    run_cli(main)

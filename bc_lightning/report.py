@@ -10,9 +10,9 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import sys
 from pathlib import Path
 
+from bc_lightning.config_checks import ConfigError, cli_errors, run_cli
 from bc_lightning.models import MODELS
 from bc_lightning.paper import TABLE1, TABLE3
 
@@ -138,17 +138,17 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("folder", type=Path, help="a run folder or a multirun folder")
     ap.add_argument("--fig3", action="store_true", help="plot Fig. 3 (accuracy vs training trajectories) instead")
     args = ap.parse_args(argv)
-    try:
+    with cli_errors():
+        if not args.folder.is_dir():
+            raise ConfigError(f"{str(args.folder)!r} is not a folder: give a run or multirun folder.")
         if args.fig3:
             png, cs = fig3(args.folder)
             print(f"wrote {png} and {cs}")
             print(cs.read_text())
             return
         md, _ = write_report(args.folder)
-    except FileNotFoundError as e:
-        sys.exit(str(e))
     print(md.read_text())
 
 
 if __name__ == "__main__":
-    main()
+    run_cli(main)

@@ -18,6 +18,7 @@ import torch
 from omegaconf import DictConfig
 
 from bc_lightning import conf_dir
+from bc_lightning.config_checks import check_synthesize, cli_errors, run_cli
 
 log = logging.getLogger(__name__)
 
@@ -116,6 +117,7 @@ def synthesize(cfg: DictConfig) -> dict:
     from bc_lightning.models import load_imitator
     from bc_lightning.train import build_datamodule
 
+    check_synthesize(cfg)
     game = check_game(cfg.game.name)
     model = load_imitator(cfg.ckpt, game=game, n_actions=n_actions(game))
     if not hasattr(model, "decoder"):
@@ -173,11 +175,12 @@ def synthesize(cfg: DictConfig) -> dict:
 
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="synthesize")
 def main(cfg: DictConfig) -> None:
-    s = synthesize(cfg)
+    with cli_errors():
+        s = synthesize(cfg)
     print(json.dumps({k: s[k] for k in ("game", "prior", "samples", "encoded")}, indent=1))
     for g, v in s["groups"].items():
         print(f"  {g:6s} {'+'.join(v['actions']):40s} top p = {', '.join(f'{x:.2f}' for x in v['top_scores'])}")
 
 
 if __name__ == "__main__":
-    main()
+    run_cli(main)

@@ -16,6 +16,7 @@ import hydra
 from omegaconf import DictConfig, OmegaConf
 
 from bc_lightning import conf_dir
+from bc_lightning.config_checks import check_train, cli_errors, run_cli
 from bc_lightning.paper import protocol_deviations
 
 log = logging.getLogger(__name__)
@@ -79,6 +80,7 @@ def train(cfg: DictConfig) -> dict:
     from bc_lightning.games import check_game
 
     t0 = time.time()
+    check_train(cfg)  # every value, the evaluation conditions included, before anything is loaded
     game = check_game(cfg.game.name)
     out_dir = Path(cfg.paths.output_dir)
     L.seed_everything(cfg.seed, workers=True)
@@ -110,7 +112,8 @@ def train(cfg: DictConfig) -> dict:
     model = instantiate(cfg.model)
     callbacks = [instantiate(c) for c in (cfg.get("callbacks") or {}).values() if c is not None and "_target_" in c]
     logger = instantiate(cfg.logger) if cfg.get("logger") else False
-    # A multi-stage model (the Separate VAE) knows how many epochs it needs in all.
+    # A multi-stage model (the Separate VAE) knows how many epochs it needs in all (check_train
+    # refused a trainer.max_epochs that fits neither ``epochs`` nor that total).
     max_epochs = int(getattr(model, "total_epochs", None) or cfg.trainer.max_epochs)
     trainer = instantiate(cfg.trainer, callbacks=callbacks, logger=logger, max_epochs=max_epochs)
     trainer.fit(model, datamodule=dm, ckpt_path=_resolve_ckpt(cfg.get("ckpt_path"), out_dir))
@@ -137,7 +140,7 @@ def train(cfg: DictConfig) -> dict:
             "last": (last_cb.best_model_path if last_cb else None) or (ckpt_cb.last_model_path if ckpt_cb else None),
         },
         "seed": int(cfg.seed),
-        "label": _label(cfg),
+        "label": _label(cfg, player),
         "metrics": metrics,
     }
     # Algorithm-1 evaluation callbacks leave their results on the trainer.
@@ -154,11 +157,13 @@ def train(cfg: DictConfig) -> dict:
     return results
 
 
-def _label(cfg: DictConfig) -> str | None:
+def _label(cfg: DictConfig, player=None) -> str | None:
     """How this run departs from the paper's protocol (``None``: it does not)."""
     callbacks = cfg.get("callbacks") or {}
-    evaluates = any(c is not None and "Algorithm1" in str(c.get("_target_", "")) for c in callbacks.values())
-    return "; ".join(protocol_deviations(cfg, evaluation=evaluates)) or None
+    alg1 = [c for c in callbacks.values() if c is not None and "Algorithm1" in str(c.get("_target_", ""))]
+    # The conditions the callback really plays, which a direct override of the callback may change.
+    conditions = dict(alg1[0].conditions) if alg1 else None
+    return "; ".join(protocol_deviations(cfg, evaluation=bool(alg1), player=player, conditions=conditions)) or None
 
 
 def _flat(d: dict, prefix: str = "") -> dict:
@@ -174,12 +179,13 @@ def _flat(d: dict, prefix: str = "") -> dict:
 
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="train")
 def main(cfg: DictConfig) -> float | None:
-    results = train(cfg)
+    with cli_errors():
+        results = train(cfg)
     print(json.dumps({k: results.get(k) for k in ("game", "model", "status", "val_acc_final", "val_acc_best",
-                                                  "epochs_trained", "wall_time_s")}, indent=2))
+                                                  "epochs_trained", "wall_time_s", "label")}, indent=2))
     value = results.get("metrics", {}).get(cfg.get("optimized_metric") or "", None)
     return value
 
 
 if __name__ == "__main__":
-    main()
+    run_cli(main)

@@ -25,6 +25,7 @@ tags: []
 optimized_metric: val/acc    # what a sweep optimizes (the run's return value)
 optimized_mode: max
 skip_missing_player: false   # true: a game without a player is skipped and listed, not substituted
+debug_mode: null             # set by debug=<name>; results.json's label names it
 
 hydra:
   run:

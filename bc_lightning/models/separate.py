@@ -87,7 +87,10 @@ class SeparateVAE(VAEImitatorModule):
 
     def on_fit_start(self) -> None:
         max_epochs = self.trainer.max_epochs
-        if max_epochs != self.total_epochs:
+        if self.trainer.fast_dev_run:
+            # Lightning's fast_dev_run forces one epoch of one batch: a smoke test of stage 1.
+            log.info("fast_dev_run: SeparateVAE runs one batch of stage 1 only")
+        elif max_epochs != self.total_epochs:
             raise ValueError(
                 f"SeparateVAE trains {self.hparams['vae_epochs']} VAE epochs then "
                 f"{self.hparams['predictor_epochs']} predictor epochs, so the trainer's max_epochs must be "

@@ -1,0 +1,467 @@
+"""Every config value checked when a command starts, and the one CLI error handler.
+
+Each entry point calls its ``check_*`` function before any expensive work (loading a player,
+generating data, training), so a bad value fails in the first second with one line that names
+the value and the fix, instead of a traceback minutes later. :func:`cli_errors` turns the
+errors the project expects into that one line and exit code 2; ``HYDRA_FULL_ERROR=1`` shows
+the full traceback instead, and Ctrl-C exits quietly.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import sys
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+
+#: Exit code of an error the project expects (a bad value, a bad file), as argparse uses.
+USER_ERROR_EXIT = 2
+#: Exit code after Ctrl-C (128 + SIGINT), as shells report it.
+INTERRUPT_EXIT = 130
+
+PRECISIONS = ("32-true", "32", "64-true", "64", "16-mixed", "16", "bf16-mixed", "bf16", "16-true", "bf16-true",
+              "transformer-engine", "transformer-engine-float16")
+ACCELERATORS = ("auto", "cpu", "gpu", "cuda", "mps", "tpu")
+VERIFY = ("full", "size", "none")
+
+
+class ConfigError(ValueError):
+    """A config value is out of range or of the wrong type; the message names it and the fix."""
+
+
+# --- small typed getters: each names the key, the bad value and what is allowed ---------------
+
+def _get(cfg: DictConfig, key: str) -> Any:
+    """The value at dotted ``key``; ConfigError when it is absent or still ``???``."""
+    parent, _, leaf = key.rpartition(".")
+    node = OmegaConf.select(cfg, parent, default=None) if parent else cfg
+    if not isinstance(node, DictConfig) or leaf not in node:
+        raise ConfigError(f"{key} is missing from the config; restore it (see conf/ for its default).")
+    if OmegaConf.is_missing(node, leaf):
+        raise ConfigError(f"{key} is required: pass {key}=<value> on the command line.")
+    return node[leaf]
+
+
+def _bad(key: str, value: Any, want: str) -> ConfigError:
+    return ConfigError(f"{key}={value!r} is invalid: {want}. Set {key}=<{want.split(',')[0]}>.")
+
+
+def check_int(cfg: DictConfig, key: str, lo: int | None = None, *, none_ok: bool = False, hint: str = "") -> int | None:
+    """``cfg[key]`` as an int >= ``lo`` (or None when ``none_ok``); else ConfigError."""
+    value = _get(cfg, key)
+    if value is None and none_ok:
+        return None
+    want = "an integer" + (f" >= {lo}" if lo is not None else "") + (" or null" if none_ok else "") + hint
+    if isinstance(value, bool) or not isinstance(value, int) or (lo is not None and value < lo):
+        raise _bad(key, value, want)
+    return value
+
+
+def check_float(cfg: DictConfig, key: str, lo: float, hi: float | None = None, *, lo_open: bool = False,
+                hi_open: bool = False, hint: str = "") -> float:
+    """``cfg[key]`` as a number in the interval [lo, hi] (bounds open where asked); else ConfigError."""
+    value = _get(cfg, key)
+    lb, hb = "(" if lo_open else "[", ")" if hi_open else "]"
+    want = f"a number in {lb}{lo}, {'inf' if hi is None else hi}{hb}{hint}"
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise _bad(key, value, want)
+    v = float(value)
+    if v != v or v < lo or (lo_open and v == lo) or (hi is not None and (v > hi or (hi_open and v == hi))):
+        raise _bad(key, value, want)
+    return v
+
+
+def check_bool(cfg: DictConfig, key: str) -> bool:
+    value = _get(cfg, key)
+    if not isinstance(value, bool):
+        raise _bad(key, value, "true or false")
+    return value
+
+
+def check_choice(cfg: DictConfig, key: str, choices: tuple, *, none_ok: bool = False):
+    value = _get(cfg, key)
+    if value is None and none_ok:
+        return None
+    if value not in choices:
+        raise ConfigError(f"{key}={value!r} is invalid: choose one of {', '.join(map(str, choices))}.")
+    return value
+
+
+def check_conditions(cfg: DictConfig, key: str) -> list[tuple[int, int]]:
+    """A start mix: a non-empty list of ``[random_actions >= 0, share >= 1]`` pairs."""
+    value = _get(cfg, key)
+    raw = OmegaConf.to_container(value) if OmegaConf.is_config(value) else value
+    ok = isinstance(raw, list) and raw and all(
+        isinstance(c, list) and len(c) == 2 and all(isinstance(x, int) and not isinstance(x, bool) for x in c)
+        and c[0] >= 0 and c[1] >= 1 for c in raw)
+    if not ok:
+        raise ConfigError(f"{key}={raw!r} is invalid: a start mix is a list of [random_actions >= 0, share >= 1] "
+                          f"pairs. Set for example {key}=[[0,4],[75,1],[100,1]].")
+    return [tuple(c) for c in raw]
+
+
+# --- blocks shared by several commands -----------------------------------------------------------
+
+
+def check_game_cfg(cfg: DictConfig) -> str:
+    from bc_lightning.games import GAMES, check_game
+
+    game = check_game(_get(cfg, "game.name"))
+    n = OmegaConf.select(cfg, "game.n_actions", default=None)
+    if n is not None and n != GAMES[game]:
+        raise ConfigError(f"game.n_actions={n!r} is invalid: {game}'s minimal action set has {GAMES[game]} actions. "
+                          "Leave game.n_actions at its default.")
+    return game
+
+
+def check_protocol(cfg: DictConfig, key: str, count: str, unit: str) -> None:
+    """A data protocol (``count``: 'trajectories') or an evaluation condition (``count``: 'episodes')."""
+    check_int(cfg, f"{key}.{count}", 1, hint=f" (the paper uses 300 {count})")
+    check_conditions(cfg, f"{key}.conditions")
+    check_float(cfg, f"{key}.sticky_p", 0.0, 1.0, hi_open=True, hint=" (the paper's 0.25)")
+    check_bool(cfg, f"{key}.terminal_on_life_loss")
+    check_int(cfg, f"{key}.max_steps", 1, hint=f" (recorded steps per {unit}; the paper caps at 27000)")
+    check_int(cfg, f"{key}.seed", 0)
+
+
+def check_data(cfg: DictConfig, *, training: bool) -> None:
+    """``data.*``: generation, protocol, split and loading."""
+    check_choice(cfg, "data.verify", VERIFY)
+    check_int(cfg, "data.n_envs", 1, hint=" (environments in lockstep)")
+    check_int(cfg, "data.workers", 0, hint=" (0 steps the emulators in this process)")
+    _check_cache_root(cfg)
+    check_protocol(cfg, "data.protocol", "trajectories", "trajectory")
+    if not training:
+        return
+    check_float(cfg, "data.split.val_fraction", 0.0, 1.0, lo_open=True, hi_open=True, hint=" (the paper's 0.2)")
+    check_int(cfg, "data.split.seed", 0)
+    check_int(cfg, "data.train_trajectories", 1, none_ok=True)
+    check_int(cfg, "data.batch_size", 1, hint=" (the paper's 32)")
+    check_int(cfg, "data.num_workers", 0)
+    check_bool(cfg, "data.pin_memory")
+    check_int(cfg, "data.shuffle_seed", 0)
+    from bc_lightning.data.protocol import Protocol
+    from bc_lightning.train import trajectories_needed
+
+    # The split's own check (every start condition must give up some validation trajectories).
+    trajectories_needed(Protocol.from_config(cfg.data.protocol), cfg.data.split, cfg.data.train_trajectories)
+
+
+def _check_cache_root(cfg: DictConfig) -> None:
+    value = _get(cfg, "data.cache_root")
+    if not isinstance(value, str) or not value:
+        raise _bad("data.cache_root", value, "a folder path")
+    p = Path(value).expanduser()
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    if not p.is_dir():
+        raise ConfigError(f"data.cache_root={value!r} is invalid: {p} is a file, not a folder. "
+                          "Set data.cache_root=<folder>.")
+    # A read-only cache_root can still serve complete datasets (checked when the dataset opens).
+
+
+def check_eval_condition(cfg: DictConfig, key: str) -> None:
+    check_protocol(cfg, key, "episodes", "episode")
+    name = _get(cfg, f"{key}.name")
+    if not isinstance(name, str) or not name:
+        raise _bad(f"{key}.name", name, "a condition name")
+
+
+def check_eval_seeds(cfg: DictConfig, conditions: Mapping[str, Any], *, force: bool, trajectories: int) -> None:
+    """Refuse evaluation seeds that replay training trajectories, before anything is trained."""
+    from bc_lightning.data.protocol import Protocol
+    from bc_lightning.evaluation.algorithm1 import Condition, check_seeds
+
+    protocol = Protocol.from_config(cfg.data.protocol)
+    # Datasets grow for Fig. 3, so look well beyond today's count, as the evaluate command does.
+    seeds = {s.seed for s in protocol.specs(max(trajectories, 2000))}
+    for c in conditions.values():
+        check_seeds(Condition.from_config(c), seeds, force=force)
+
+
+def check_player_cfg(cfg: DictConfig) -> None:
+    target = str(_get(cfg, "player._target_"))
+    if target.endswith("load_file"):
+        path = _get(cfg, "player.path")
+        if not path:
+            raise ConfigError("player=file needs player.path=<agent.zip>.")
+        if not Path(str(path)).expanduser().is_file():
+            raise ConfigError(f"player.path={path!r} is invalid: no such file. Give the path of an SB3 agent zip.")
+
+
+def check_workers(cfg: DictConfig, prefix: str) -> None:
+    check_int(cfg, f"{prefix}n_envs", 1, hint=" (environments in lockstep)")
+    check_int(cfg, f"{prefix}workers", 0, hint=" (0 steps the emulators in this process)")
+
+
+# --- the model, the trainer and checkpoints --------------------------------------------------------
+
+
+def model_name_of(cfg: DictConfig) -> str:
+    """``combined``, ``cnn`` or ``separate`` from ``model._target_``; ConfigError for anything else."""
+    from bc_lightning.models import MODELS
+
+    target = str(_get(cfg, "model._target_"))
+    for name, cls in MODELS.items():
+        if target.rsplit(".", 1)[-1] == cls.__name__:
+            return name
+    raise ConfigError(f"model._target_={target!r} is invalid: choose model=combined, model=cnn or model=separate.")
+
+
+def check_model(cfg: DictConfig) -> str:
+    name = model_name_of(cfg)
+    m = cfg.model
+    for key in m:
+        if key == "_target_":
+            continue
+        full = f"model.{key}"
+        if key.endswith("lr"):
+            check_float(cfg, full, 0.0, lo_open=True, hint=" (a learning rate)")
+        elif key.endswith("l2") or key == "alpha":
+            check_float(cfg, full, 0.0)
+        elif key in ("latent_dim", "predictor_hidden", "vae_epochs", "predictor_epochs"):
+            check_int(cfg, full, 1)
+        elif key == "predict_from_mean":
+            check_bool(cfg, full)
+    if m.get("n_actions") is not None and m.n_actions != cfg.game.n_actions:
+        raise ConfigError(f"model.n_actions={m.n_actions!r} does not fit {cfg.game.name}'s {cfg.game.n_actions} "
+                          "actions. Leave model.n_actions at its default.")
+    return name
+
+
+def check_trainer(cfg: DictConfig, model_name: str) -> None:
+    check_int(cfg, "epochs", 1, hint=" (the paper's 20)")
+    max_epochs = check_int(cfg, "trainer.max_epochs", 1, hint=" (the paper's 20)")
+    for key in ("trainer.limit_train_batches", "trainer.limit_val_batches"):
+        v = OmegaConf.select(cfg, key, default=None)
+        ok = v is None or (isinstance(v, int) and not isinstance(v, bool) and v >= 1) or (
+            isinstance(v, float) and 0.0 < v <= 1.0)
+        if not ok:
+            raise _bad(key, v, "a batch count >= 1, a fraction in (0, 1], or null for all batches")
+    fdr = OmegaConf.select(cfg, "trainer.fast_dev_run", default=False)
+    if not (isinstance(fdr, bool) or (isinstance(fdr, int) and fdr >= 0)):
+        raise _bad("trainer.fast_dev_run", fdr, "true, false or a batch count >= 1")
+    precision = str(OmegaConf.select(cfg, "trainer.precision", default="32-true"))
+    if precision not in PRECISIONS:
+        raise ConfigError(f"trainer.precision={precision!r} is invalid: choose one of {', '.join(PRECISIONS[:8])} "
+                          "(the paper trained in 32-true; bf16-mixed is faster on CPUs with bf16 units).")
+    acc = OmegaConf.select(cfg, "trainer.accelerator", default="auto")
+    if acc not in ACCELERATORS:
+        raise ConfigError(f"trainer.accelerator={acc!r} is invalid: choose one of {', '.join(ACCELERATORS)}.")
+    if OmegaConf.select(cfg, "trainer.log_every_n_steps", default=None) is not None:
+        check_int(cfg, "trainer.log_every_n_steps", 1)
+    if model_name == "separate":
+        total = int(cfg.model.vae_epochs) + int(cfg.model.predictor_epochs)
+        if max_epochs not in (total, cfg.epochs):
+            raise ConfigError(
+                f"trainer.max_epochs={max_epochs} does not fit model=separate, which trains model.vae_epochs + "
+                f"model.predictor_epochs = {total} epochs. Set epochs=<n> (n + n stages) instead, or the two stage "
+                "counts.")
+
+
+def check_ckpt(path: str | Path, cfg: DictConfig, model_name: str, key: str = "ckpt_path") -> None:
+    """A checkpoint to resume must be an imitator checkpoint of the configured model, game and size."""
+    import torch
+
+    p = Path(path).expanduser()
+    if not p.is_file():
+        raise ConfigError(f"{key}={str(path)!r} is invalid: no such file. Give a .ckpt file, or ckpt_path=last.")
+    try:
+        hp = torch.load(p, map_location="cpu", weights_only=True, mmap=True).get("hyper_parameters") or {}
+    except Exception as e:  # noqa: BLE001 - any unreadable file is the same user error
+        raise ConfigError(f"{key}={str(path)!r} is not a readable Lightning checkpoint ({type(e).__name__}).") from e
+    if hp.get("model_name") != model_name or hp.get("game") != cfg.game.name:
+        raise ConfigError(
+            f"{key}={str(path)!r} is a {hp.get('model_name')} checkpoint for {hp.get('game')}, but this run trains "
+            f"model={model_name} on {cfg.game.name}. Pass model={hp.get('model_name')} game={hp.get('game')}, or "
+            "another checkpoint.")
+    differ = [f"{k}={hp[k]!r} (config {cfg.model[k]!r})" for k in cfg.model
+              if k != "_target_" and k in hp and hp[k] != cfg.model[k] and not k.endswith("epochs")]
+    shape = [d for d in differ if d.split("=")[0] in ("latent_dim", "predictor_hidden", "n_actions")]
+    if shape:
+        raise ConfigError(f"{key}={str(path)!r} was trained with {', '.join(shape)}; its weights do not fit. "
+                          "Pass the checkpoint's values (e.g. model.latent_dim=...), or another checkpoint.")
+
+
+# --- one function per command ----------------------------------------------------------------------
+
+
+def check_train(cfg: DictConfig) -> None:
+    """Everything ``python -m bc_lightning.train`` reads, the evaluation conditions included."""
+    check_game_cfg(cfg)
+    check_int(cfg, "seed", 0)
+    check_int(cfg, "torch_threads", 1, none_ok=True)
+    check_player_cfg(cfg)
+    check_data(cfg, training=True)
+    name = check_model(cfg)
+    check_trainer(cfg, name)
+    callbacks = cfg.get("callbacks") or {}
+    alg1 = callbacks.get("algorithm1")
+    if alg1 is not None:
+        check_workers(cfg, "callbacks.algorithm1.")
+        check_int(cfg, "callbacks.algorithm1.every_n_epochs", 0)
+        check_int(cfg, "callbacks.algorithm1.periodic_episodes", 1)
+        force = check_bool(cfg, "callbacks.algorithm1.force")
+        conds = alg1.conditions
+        for c in conds:
+            check_eval_condition(cfg, f"callbacks.algorithm1.conditions.{c}")
+        from bc_lightning.data.protocol import Protocol
+        from bc_lightning.train import trajectories_needed
+
+        need = trajectories_needed(Protocol.from_config(cfg.data.protocol), cfg.data.split, cfg.data.train_trajectories)
+        check_eval_seeds(cfg, conds, force=force, trajectories=need)
+    ckpt = cfg.get("ckpt_path")
+    if ckpt is not None and ckpt != "last":
+        check_ckpt(ckpt, cfg, name)
+
+
+def check_generate(cfg: DictConfig) -> None:
+    check_game_cfg(cfg)
+    check_player_cfg(cfg)
+    check_data(cfg, training=False)
+    check_int(cfg, "trajectories", 1, none_ok=True, hint=" (default: data.protocol.trajectories)")
+
+
+def check_evaluate(cfg: DictConfig) -> None:
+    check_game_cfg(cfg)
+    check_player_cfg(cfg)
+    check_data(cfg, training=False)
+    check_workers(cfg, "")
+    force = check_bool(cfg, "force")
+    ckpts = _get(cfg, "checkpoints")
+    if not ckpts:
+        raise ConfigError("checkpoints=[] is empty: give the imitators to evaluate, checkpoints=[path/a.ckpt,path/b.ckpt].")
+    for p in ckpts:
+        if not Path(str(p)).expanduser().is_file():
+            raise ConfigError(f"checkpoints: {str(p)!r} does not exist. Give existing .ckpt files.")
+    names = list(_get(cfg, "conditions") or [])
+    if not names:
+        raise ConfigError("conditions=[] is empty: choose from conditions=[interpolatory,extrapolatory].")
+    for c in names:
+        if c not in (cfg.get("eval") or {}):
+            raise ConfigError(f"conditions: {c!r} is not an evaluation condition; choose from "
+                              f"{', '.join(cfg.eval)}.")
+        check_eval_condition(cfg, f"eval.{c}")
+    check_eval_seeds(cfg, {c: cfg.eval[c] for c in names}, force=force, trajectories=int(cfg.data.protocol.trajectories))
+
+
+def check_synthesize(cfg: DictConfig) -> None:
+    check_game_cfg(cfg)
+    ckpt = _get(cfg, "ckpt")
+    if not ckpt or not Path(str(ckpt)).expanduser().is_file():
+        raise ConfigError(f"ckpt={ckpt!r} is invalid: no such file. Give a combined or separate checkpoint, ckpt=<path>.")
+    check_choice(cfg, "prior", ("empirical", "standard"))
+    check_int(cfg, "samples", 1)
+    check_int(cfg, "top_k", 1)
+    check_int(cfg, "max_encode", 2, none_ok=True)
+    check_int(cfg, "traversal_steps", 2)
+    check_int(cfg, "seed", 0)
+    if cfg.prior == "empirical":
+        check_player_cfg(cfg)
+        check_data(cfg, training=True)
+
+
+def check_player_training(cfg: DictConfig) -> None:
+    check_game_cfg(cfg)
+    for key in ("steps", "checkpoint_every", "log_every", "eval_episodes", "ppo.n_envs", "ppo.n_steps",
+                "ppo.n_epochs", "ppo.batch_size"):
+        check_int(cfg, key, 1)
+    check_int(cfg, "seed", 0)
+    check_int(cfg, "eval_seed", 0)
+    check_int(cfg, "torch_threads", 1, none_ok=True)
+    check_bool(cfg, "evaluate_only")
+    for key in ("ppo.learning_rate", "ppo.clip_range"):
+        check_float(cfg, key, 0.0, lo_open=True)
+    for key in ("ppo.vf_coef", "ppo.ent_coef"):
+        check_float(cfg, key, 0.0)
+    path = cfg.get("evaluate_path")
+    if path is not None and not Path(str(path)).expanduser().is_file():
+        raise ConfigError(f"evaluate_path={path!r} is invalid: no such file. Give a player zip.")
+
+
+# --- the CLI error handler -------------------------------------------------------------------------
+
+_DISK_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EACCES, errno.EPERM, errno.EROFS}
+
+
+def expected_message(exc: BaseException) -> str | None:
+    """The one-line message of an error the project expects, or None for a bug (keep its traceback).
+
+    Expected: the project's own error classes; ValueError, TypeError, RuntimeError and
+    FileNotFoundError raised by a ``raise`` in the package itself; a full disk or a folder that
+    cannot be written. Hydra's instantiation wrapper is looked through.
+    """
+    from bc_lightning.data.store import DatasetError
+    from bc_lightning.evaluation.algorithm1 import SeedOverlapError
+    from bc_lightning.games import UnknownGameError
+    from bc_lightning.players.base import PlayerLoadError
+
+    ours = (ConfigError, DatasetError, SeedOverlapError, UnknownGameError, PlayerLoadError, FloatingPointError)
+    seen = set()
+    e: BaseException | None = exc
+    while e is not None and id(e) not in seen:
+        seen.add(id(e))
+        if isinstance(e, ours) or (type(e).__module__ or "").startswith("bc_lightning"):
+            return str(e)
+        if isinstance(e, OSError) and e.errno in _DISK_ERRNOS:
+            what = f"{e.filename}: " if e.filename else ""
+            return (f"cannot write {what}{e.strerror}. Free some disk space, or point data.cache_root / "
+                    "hydra.run.dir at a writable folder with room.")
+        if isinstance(e, (ValueError, TypeError, RuntimeError, FileNotFoundError)) and _raised_by_us(e):
+            return str(e)
+        e = e.__cause__ or (e.__context__ if not e.__suppress_context__ else None)
+    return None
+
+
+def _raised_by_us(e: BaseException) -> bool:
+    tb = e.__traceback__
+    last = None
+    while tb is not None:
+        last = tb
+        tb = tb.tb_next
+    if last is None:
+        return False
+    pkg = str(Path(__file__).resolve().parent)
+    return str(Path(last.tb_frame.f_code.co_filename).resolve()).startswith(pkg + os.sep)
+
+
+def _report(msg: str) -> None:
+    lines = [ln for ln in msg.strip().splitlines() if ln.strip()] or ["(no message)"]
+    more = " (set HYDRA_FULL_ERROR=1 for the details)" if len(lines) > 1 else ""
+    print(f"error: {lines[0]}{more}", file=sys.stderr, flush=True)
+
+
+@contextmanager
+def cli_errors() -> Iterator[None]:
+    """Around a command's body: expected errors -> one line on stderr and exit 2; Ctrl-C -> exit 130.
+
+    With ``HYDRA_FULL_ERROR=1`` every error propagates with its traceback. Unexpected errors
+    (bugs) always do.
+    """
+    try:
+        yield
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr, flush=True)
+        raise SystemExit(INTERRUPT_EXIT) from None
+    except Exception as e:
+        if os.environ.get("HYDRA_FULL_ERROR") == "1":
+            raise
+        msg = expected_message(e)
+        if msg is None:
+            raise
+        _report(msg)
+        raise SystemExit(USER_ERROR_EXIT) from None
+
+
+def run_cli(main) -> None:
+    """The ``if __name__ == "__main__"`` body: Ctrl-C while Hydra is still starting also exits quietly."""
+    try:
+        main()
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr, flush=True)
+        raise SystemExit(INTERRUPT_EXIT) from None
