@@ -48,7 +48,7 @@ def _get(cfg: DictConfig, key: str) -> Any:
 
 
 def _bad(key: str, value: Any, want: str) -> ConfigError:
-    return ConfigError(f"{key}={value!r} is invalid: {want}. Set {key}=<{want.split(',')[0]}>.")
+    return ConfigError(f"{key}={value!r} is invalid; fix: set {key} to {want}.")
 
 
 def check_int(cfg: DictConfig, key: str, lo: int | None = None, *, none_ok: bool = False, hint: str = "") -> int | None:
@@ -146,10 +146,19 @@ def check_data(cfg: DictConfig, *, training: bool) -> None:
     check_bool(cfg, "data.pin_memory")
     check_int(cfg, "data.shuffle_seed", 0)
     from bc_lightning.data.protocol import Protocol
-    from bc_lightning.train import trajectories_needed
+    from bc_lightning.data.store import DatasetError
 
     # The split's own check (every start condition must give up some validation trajectories).
-    trajectories_needed(Protocol.from_config(cfg.data.protocol), cfg.data.split, cfg.data.train_trajectories)
+    from bc_lightning.data.datamodule import split_trajectories
+
+    protocol = Protocol.from_config(cfg.data.protocol)
+    pseudo = [{"index": s.index, "random_actions": s.random_actions} for s in protocol.specs()]
+    try:
+        split_trajectories(pseudo, base=protocol.trajectories, val_fraction=cfg.data.split.val_fraction,
+                           seed=cfg.data.split.seed)
+    except DatasetError as e:
+        raise ConfigError(f"data.protocol.trajectories={cfg.data.protocol.trajectories} with "
+                          f"data.split.val_fraction={cfg.data.split.val_fraction}: {e}") from None
 
 
 def _check_cache_root(cfg: DictConfig) -> None:
@@ -175,13 +184,17 @@ def check_eval_condition(cfg: DictConfig, key: str) -> None:
 def check_eval_seeds(cfg: DictConfig, conditions: Mapping[str, Any], *, force: bool, trajectories: int) -> None:
     """Refuse evaluation seeds that replay training trajectories, before anything is trained."""
     from bc_lightning.data.protocol import Protocol
-    from bc_lightning.evaluation.algorithm1 import Condition, check_seeds
+    from bc_lightning.evaluation.algorithm1 import Condition, SeedOverlapError, check_seeds
 
     protocol = Protocol.from_config(cfg.data.protocol)
     # Datasets grow for Fig. 3, so look well beyond today's count, as the evaluate command does.
     seeds = {s.seed for s in protocol.specs(max(trajectories, 2000))}
     for c in conditions.values():
-        check_seeds(Condition.from_config(c), seeds, force=force)
+        cond = Condition.from_config(c)
+        try:
+            check_seeds(cond, seeds, force=force)
+        except SeedOverlapError as e:
+            raise ConfigError(f"eval.{cond.name}.seed={cond.seed} (with data.protocol.seed={protocol.seed}): {e}") from None
 
 
 def check_player_cfg(cfg: DictConfig) -> None:
@@ -307,6 +320,8 @@ def check_train(cfg: DictConfig) -> None:
         check_int(cfg, "callbacks.algorithm1.every_n_epochs", 0)
         check_int(cfg, "callbacks.algorithm1.periodic_episodes", 1)
         force = check_bool(cfg, "callbacks.algorithm1.force")
+        for c in cfg.get("eval") or {}:  # what users override; the callback's conditions point here
+            check_eval_condition(cfg, f"eval.{c}")
         conds = alg1.conditions
         for c in conds:
             check_eval_condition(cfg, f"callbacks.algorithm1.conditions.{c}")

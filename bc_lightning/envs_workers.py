@@ -13,7 +13,7 @@ the GIL for most of their time, and threads measured no faster than one process.
 Why ``python -m bc_lightning.envs_workers`` and not ``multiprocessing``: its spawn and
 forkserver modes re-run the caller's ``__main__`` in every worker, which breaks any user script
 without an ``if __name__ == "__main__"`` guard, and fork is unsafe once torch's OpenMP pool or
-OpenCV's threads exist. A plain subprocess with a socket and a memory-mapped buffer has neither
+OpenCV's threads exist. A plain subprocess with a socket and an anonymous shared buffer has neither
 problem.
 
 ``begin`` does not wait: the worker plays the random phase while the main process starts other
@@ -23,6 +23,7 @@ slots, and the next read of ``obs`` or the next ``step`` waits for it.
 from __future__ import annotations
 
 import logging
+import mmap
 import os
 import socket
 import subprocess
@@ -30,8 +31,6 @@ import sys
 import tempfile
 import traceback
 from multiprocessing.connection import Connection
-from pathlib import Path
-
 import numpy as np
 
 from bc_lightning.envs import FRAME_SHAPE, STACK, AtariVecEnv, StepResult, check_actions, check_sticky_p
@@ -45,32 +44,67 @@ def _shared_dir() -> str | None:
     return "/dev/shm" if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK) else None
 
 
-def _worker(conn: Connection) -> None:
-    """Worker main loop: receive the set-up, then play slots [lo, hi) until told to close."""
+def _anonymous_buffer(nbytes: int) -> int:
+    """A file descriptor on ``nbytes`` of shared memory that has no name anywhere.
+
+    memfd where the OS has it; otherwise a temporary file unlinked at once. Either way a kill at
+    any moment (even while the workers start) leaves nothing behind: the memory goes with the
+    last process that holds the descriptor or a mapping of it.
+    """
+    if hasattr(os, "memfd_create"):
+        fd = os.memfd_create("bc_lightning_obs", 0)  # not inheritable; passed to workers explicitly
+    else:  # pragma: no cover - macOS
+        fd, path = tempfile.mkstemp(prefix="bc_lightning_obs_", dir=_shared_dir())
+        os.unlink(path)
+    os.ftruncate(fd, nbytes)
+    return fd
+
+
+def _map(fd: int, shape: tuple[int, ...]) -> np.ndarray:
+    """The shared buffer as a writable uint8 array of ``shape``."""
+    return np.frombuffer(mmap.mmap(fd, int(np.prod(shape))), dtype=np.uint8).reshape(shape)
+
+
+def _send_quietly(conn: Connection, msg: tuple) -> bool:
+    """Send to the parent; False when it has gone away (killed, or interrupted), which is no error."""
     try:
-        path, n_total, lo, hi, game, kw = conn.recv()
-        full = np.memmap(path, dtype=np.uint8, mode="r+", shape=(n_total, STACK, *FRAME_SHAPE))
+        conn.send(msg)
+        return True
+    except (OSError, ValueError):
+        return False
+
+
+def _worker(conn: Connection, buffer_fd: int) -> None:
+    """Worker main loop: receive the set-up, then play slots [lo, hi) until told to close.
+
+    A parent that dies (SIGKILL, Ctrl-C) shows up here as a closed socket: the worker then exits
+    at once and silently, so an orphan never prints into the user's log.
+    """
+    env = None
+    try:
+        n_total, lo, hi, game, kw = conn.recv()
+        full = _map(buffer_fd, (n_total, STACK, *FRAME_SHAPE))
         env = AtariVecEnv(game, hi - lo, obs_out=full[lo:hi], **kw)
-        conn.send(("ok", None))
-    except BaseException:  # noqa: BLE001 - report any start-up failure to the parent
-        conn.send(("error", traceback.format_exc()))
-        return
-    try:
+        if not _send_quietly(conn, ("ok", None)):
+            return
         while True:
             cmd, arg = conn.recv()
             if cmd == "begin":
                 env.begin(*arg)
-                conn.send(("ok", None))
+                reply = ("ok", None)
             elif cmd == "step":
-                conn.send(("ok", env.step(arg)))
-            elif cmd == "close":
+                reply = ("ok", env.step(arg))
+            else:  # "close"
                 break
-    except (EOFError, ConnectionError, KeyboardInterrupt):
+            if not _send_quietly(conn, reply):
+                break
+    except (EOFError, OSError, KeyboardInterrupt):
         pass  # the parent went away: nothing to report to
-    except BaseException:  # noqa: BLE001
-        conn.send(("error", traceback.format_exc()))
+    except BaseException:  # noqa: BLE001 - report any other failure to the parent, if it still listens
+        _send_quietly(conn, ("error", traceback.format_exc()))
     finally:
-        env.close()
+        if env is not None:
+            env.close()
 
 
 class ParallelAtariVecEnv:
@@ -91,10 +125,9 @@ class ParallelAtariVecEnv:
         self.n_envs = n_envs
         self.n_actions = n_actions(game)
         workers = max(1, min(workers, n_envs))
-        fd, path = tempfile.mkstemp(prefix="bc_lightning_obs_", dir=_shared_dir())
-        os.close(fd)
         shape = (n_envs, STACK, *FRAME_SHAPE)
-        self.obs = np.memmap(path, dtype=np.uint8, mode="w+", shape=shape)
+        buffer_fd = _anonymous_buffer(int(np.prod(shape)))
+        self.obs = _map(buffer_fd, shape)
         self.active = np.zeros(n_envs, dtype=bool)
         bounds = np.linspace(0, n_envs, workers + 1).round().astype(int)
         self._blocks = [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
@@ -109,19 +142,23 @@ class ParallelAtariVecEnv:
             for lo, hi in self._blocks:
                 ours, theirs = socket.socketpair()
                 proc = subprocess.Popen(
-                    [sys.executable, "-m", "bc_lightning.envs_workers", str(theirs.fileno())],
-                    pass_fds=[theirs.fileno()], env=env, stdin=subprocess.DEVNULL,
+                    [sys.executable, "-m", "bc_lightning.envs_workers", str(theirs.fileno()), str(buffer_fd)],
+                    pass_fds=[theirs.fileno(), buffer_fd], env=env, stdin=subprocess.DEVNULL,
+                    # Its own process group: Ctrl-C reaches only the parent, which closes the workers.
+                    process_group=0,
                 )
                 theirs.close()
                 conn = Connection(ours.detach())
-                conn.send((path, n_envs, lo, hi, game, kw))
+                conn.send((n_envs, lo, hi, game, kw))
                 self._conns.append(conn)
                 self._procs.append(proc)
             for w in range(workers):
                 self._recv(w)
+        except BaseException:
+            self.close()
+            raise
         finally:
-            # Every worker has mapped the buffer (or failed): the name is no longer needed.
-            Path(path).unlink(missing_ok=True)
+            os.close(buffer_fd)  # the mappings keep the memory alive
 
     def _died(self, w: int) -> RuntimeError:
         code = self._procs[w].poll()
@@ -203,4 +240,4 @@ if __name__ == "__main__":
     # An 84x84 resize is far too small to split; OpenCV's own threads would only make the two
     # workers fight over the cores.
     cv2.setNumThreads(1)
-    _worker(Connection(int(sys.argv[1])))
+    _worker(Connection(int(sys.argv[1])), int(sys.argv[2]))

@@ -176,3 +176,30 @@ def test_a_dead_worker_is_reported_not_hung():
     with pytest.raises(RuntimeError, match="worker 1 for Breakout died"):
         env.step(np.zeros(2, np.int64))
     env.close()
+
+
+def test_a_kill_during_worker_start_up_leaves_nothing_behind():
+    """SIGKILL while the workers start: no shared-memory file left, no orphan traceback in the log."""
+    import glob
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    before = set(glob.glob("/dev/shm/bc_lightning_obs_*"))
+    code = ("from bc_lightning.envs import make_vec_env\nprint('starting', flush=True)\n"
+            "make_vec_env('Breakout', 2, workers=2)\nprint('started', flush=True)\n")
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         env=env)
+    assert p.stdout.readline().strip() == "starting"
+    time.sleep(0.3)  # the workers are importing the emulator: start-up is under way
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    # The orphaned workers still hold the pipes: this returns once they have exited.
+    out, err = p.communicate(timeout=120)
+    assert "started" not in out, "the kill came after start-up: the test proves nothing"
+    assert set(glob.glob("/dev/shm/bc_lightning_obs_*")) - before == set()
+    assert "Traceback" not in err and "BrokenPipeError" not in err, err

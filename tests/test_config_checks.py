@@ -1,0 +1,180 @@
+"""Bad input: a catalogue of wrong values, each refused at once with one line naming it, exit 2.
+
+Most cases run each command's real Hydra task function in-process on a composed config (the
+same function ``python -m ...`` calls), which is fast; one subprocess per entry point then
+proves the exit code and the absence of a traceback end to end.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+
+from bc_lightning import conf_dir
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def cnn_ckpt(tmp_path_factory) -> Path:
+    """A real (untrained) CNN imitator checkpoint, for the wrong-model cases."""
+    import lightning as L
+
+    from bc_lightning.models import CNNImitator
+
+    path = tmp_path_factory.mktemp("ckpt") / "cnn.ckpt"
+    trainer = L.Trainer(max_steps=0, logger=False, enable_checkpointing=False, enable_progress_bar=False)
+    trainer.strategy.connect(CNNImitator(n_actions=4, game="Breakout"))
+    trainer.save_checkpoint(path)
+    return path
+
+
+@pytest.fixture
+def a_file(tmp_path) -> Path:
+    p = tmp_path / "a_file.txt"
+    p.write_text("not a folder\n")
+    return p
+
+
+#: (command, overrides, text the one-line message must contain). ``{ckpt}`` / ``{file}`` are
+#: filled from the fixtures above.
+CATALOGUE = [
+    ("train", ["data.verify=bogus"], "bogus"),
+    ("train", ["data.protocol.trajectories=-5"], "-5"),
+    ("train", ["data.protocol.trajectories=0"], "data.protocol.trajectories=0"),
+    ("train", ["data.protocol.trajectories=5"], "data.protocol.trajectories=5"),
+    ("train", ["data.protocol.max_steps=0"], "data.protocol.max_steps=0"),
+    ("train", ["data.protocol.sticky_p=-0.1"], "-0.1"),
+    ("train", ["data.protocol.conditions=[[0,0]]"], "[[0, 0]]"),
+    ("train", ["data.protocol.terminal_on_life_loss=maybe"], "maybe"),
+    ("train", ["data.protocol.seed=-3"], "-3"),
+    ("train", ["data.n_envs=0"], "data.n_envs=0"),
+    ("train", ["data.workers=-1"], "data.workers=-1"),
+    ("train", ["data.batch_size=0"], "data.batch_size=0"),
+    ("train", ["data.split.val_fraction=1.5"], "1.5"),
+    ("train", ["data.train_trajectories=0"], "data.train_trajectories=0"),
+    ("train", ["data.cache_root={file}"], "a_file.txt"),
+    ("train", ["eval.interpolatory.seed=0"], "eval.interpolatory.seed=0"),
+    ("train", ["eval.extrapolatory.sticky_p=1.5"], "1.5"),
+    ("train", ["eval.interpolatory.episodes=0"], "eval.interpolatory.episodes=0"),
+    ("train", ["eval.extrapolatory.conditions=[[-5,1]]"], "-5"),
+    ("train", ["eval.extrapolatory.max_steps=0"], "max_steps=0"),
+    ("train", ["callbacks.algorithm1.n_envs=0"], "n_envs=0"),
+    ("train", ["epochs=0"], "epochs=0"),
+    ("train", ["+trainer.limit_train_batches=0"], "limit_train_batches=0"),
+    ("train", ["trainer.precision=fp8"], "fp8"),
+    ("train", ["model=separate", "trainer.max_epochs=2"], "trainer.max_epochs=2"),
+    ("train", ["model.lr=-1"], "model.lr=-1"),
+    ("train", ["model.latent_dim=0"], "model.latent_dim=0"),
+    ("train", ["seed=-1"], "seed=-1"),
+    ("train", ["torch_threads=0"], "torch_threads=0"),
+    ("train", ["game.name=Tetris"], "Tetris"),
+    ("train", ["player=file", "player.path=/nonexistent/agent.zip"], "/nonexistent/agent.zip"),
+    ("train", ["ckpt_path=/nonexistent/last.ckpt"], "/nonexistent/last.ckpt"),
+    ("train", ["model=combined", "ckpt_path={ckpt}"], "cnn checkpoint"),
+    ("generate", ["trajectories=-5"], "-5"),
+    ("generate", ["data.verify=bogus"], "bogus"),
+    ("evaluate", ["checkpoints=[]"], "checkpoints=[]"),
+    ("evaluate", ["checkpoints=[/nonexistent/a.ckpt]"], "/nonexistent/a.ckpt"),
+    ("evaluate", ["checkpoints=[{ckpt}]", "conditions=[sideways]"], "sideways"),
+    ("evaluate", ["checkpoints=[{ckpt}]", "eval.extrapolatory.sticky_p=1.5"], "1.5"),
+    ("evaluate", ["checkpoints=[{ckpt}]", "eval.extrapolatory.seed=0"], "eval.extrapolatory.seed=0"),
+    ("synthesize", [], "ckpt"),
+    ("synthesize", ["ckpt={ckpt}", "prior=uniform"], "uniform"),
+    ("player", ["steps=0"], "steps=0"),
+    ("player", ["ppo.learning_rate=0"], "ppo.learning_rate=0"),
+]
+_CONFIGS = {"train": "train", "generate": "generate", "evaluate": "evaluate", "synthesize": "synthesize",
+            "player": "train_player"}
+
+
+def _main(command: str):
+    import importlib
+
+    return importlib.import_module(f"bc_lightning.{command}").main
+
+
+@pytest.mark.parametrize(("command", "overrides", "named"), CATALOGUE,
+                         ids=[f"{c}:{' '.join(o)}" for c, o, _ in CATALOGUE])
+def test_bad_input_is_one_line_exit_2(command, overrides, named, cnn_ckpt, a_file, tmp_path, capsys, monkeypatch):
+    monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
+    overrides = [o.format(ckpt=cnn_ckpt, file=a_file) for o in overrides]
+    extra = [] if command == "player" else [f"paths.output_dir={tmp_path}", f"paths.cache_dir={tmp_path / 'cache'}"]
+    with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+        cfg = compose(_CONFIGS[command], overrides=[*extra, *overrides])
+    with pytest.raises(SystemExit) as e:
+        _main(command)(cfg)  # Hydra passes a given config straight to the task function
+    err = capsys.readouterr().err
+    assert e.value.code == 2, err
+    assert "Traceback" not in err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), err
+    assert named in lines[0], (named, lines[0])
+    assert not (tmp_path / "cache").exists(), "nothing was generated before the check"
+
+
+def test_report_on_a_missing_folder(tmp_path, capsys):
+    from bc_lightning.report import main
+
+    with pytest.raises(SystemExit) as e:
+        main([str(tmp_path / "nowhere")])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and "nowhere" in err and "Traceback" not in err
+
+
+def test_every_entry_point_exits_2_without_traceback(tmp_path):
+    """One real subprocess per entry point, all at once; HYDRA_FULL_ERROR=1 brings the traceback back."""
+    env = {**os.environ, "PYTHONPATH": str(REPO), "OMP_NUM_THREADS": "1"}
+    env.pop("HYDRA_FULL_ERROR", None)
+    run = ["hydra.run.dir=" + str(tmp_path / "run"), f"paths.cache_dir={tmp_path / 'cache'}"]
+    cases = {
+        "train": (["-m", "bc_lightning.train", *run, "data.verify=bogus"], "bogus", 2),
+        "generate": (["-m", "bc_lightning.generate", *run, "data.protocol.trajectories=0"], "trajectories=0", 2),
+        "evaluate": (["-m", "bc_lightning.evaluate", *run], "checkpoints=[]", 2),
+        "synthesize": (["-m", "bc_lightning.synthesize", *run], "ckpt", 2),
+        "player": (["-m", "bc_lightning.player", "hydra.run.dir=" + str(tmp_path / "p"), "steps=0"], "steps=0", 2),
+        "report": (["-m", "bc_lightning.report", str(tmp_path / "nowhere")], "nowhere", 2),
+        # Hydra's own refusal of an unknown key: not ours to word, but it must not be a traceback either.
+        "hydra_key": (["-m", "bc_lightning.train", *run, "data.batchsize=3"], "batchsize", 1),
+    }
+    procs = {k: subprocess.Popen([sys.executable, *a], cwd=tmp_path, env=env, stdout=subprocess.PIPE,
+                                 stderr=subprocess.PIPE, text=True) for k, (a, _, _) in cases.items()}
+    full = subprocess.Popen([sys.executable, "-m", "bc_lightning.train", *run, "data.verify=bogus"], cwd=tmp_path,
+                            env={**env, "HYDRA_FULL_ERROR": "1"}, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    for k, p in procs.items():
+        out, err = p.communicate(timeout=180)
+        _, named, code = cases[k]
+        assert p.returncode == code, (k, p.returncode, err)
+        assert "Traceback" not in err + out, (k, err)
+        assert named in err, (k, err)
+    _, err = full.communicate(timeout=180)
+    assert full.returncode != 0 and "Traceback" in err and "ConfigError" in err
+    assert not (tmp_path / "cache").exists()
+
+
+def test_ctrl_c_exits_quietly(tmp_path):
+    """SIGINT in the middle of generation (workers running): exit 130, no traceback from anyone."""
+    import signal
+    import time
+
+    env = {**os.environ, "PYTHONPATH": str(REPO), "OMP_NUM_THREADS": "1"}
+    env.pop("HYDRA_FULL_ERROR", None)
+    p = subprocess.Popen([sys.executable, "-m", "bc_lightning.generate", f"hydra.run.dir={tmp_path / 'run'}",
+                          f"paths.cache_dir={tmp_path / 'cache'}", "data.protocol.trajectories=60", "data.workers=2",
+                          "data.n_envs=4"], cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, start_new_session=True)
+    deadline = time.time() + 120
+    # Interrupt once the first trajectory is committed, so generation and its workers are running.
+    while time.time() < deadline and not list((tmp_path / "cache").rglob("00000.json")):
+        time.sleep(0.2)
+    os.killpg(p.pid, signal.SIGINT)  # like Ctrl-C in a terminal: the whole process group
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err
+    assert "Traceback" not in err + out, err
+    assert "BrokenPipeError" not in err
