@@ -411,12 +411,9 @@ def expected_message(exc: BaseException) -> str | None:
     FileNotFoundError raised by a ``raise`` in the package itself; a full disk or a folder that
     cannot be written. Hydra's instantiation wrapper is looked through.
     """
-    from bc_lightning.data.store import DatasetError
-    from bc_lightning.evaluation.algorithm1 import SeedOverlapError
-    from bc_lightning.games import UnknownGameError
-    from bc_lightning.players.base import PlayerLoadError
-
-    ours = (ConfigError, DatasetError, SeedOverlapError, UnknownGameError, PlayerLoadError, FloatingPointError)
+    # The project's own classes (ConfigError, DatasetError, PlayerLoadError, UnknownGameError,
+    # SeedOverlapError, ...) are recognised by their module, so that this handler imports nothing heavy.
+    ours = (ConfigError, FloatingPointError)
     seen = set()
     e: BaseException | None = exc
     while e is not None and id(e) not in seen:

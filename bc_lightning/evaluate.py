@@ -35,6 +35,7 @@ def training_seeds(cfg: DictConfig, player) -> set[int]:
 
 
 def evaluate_checkpoints(cfg: DictConfig) -> dict:
+    check_evaluate(cfg)  # every value, before any heavy import or expensive work
     from hydra.utils import instantiate
 
     from bc_lightning.evaluation.algorithm1 import (
@@ -49,7 +50,6 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
     from bc_lightning.games import check_game, n_actions
     from bc_lightning.models import load_imitator
 
-    check_evaluate(cfg)
     game = check_game(cfg.game.name)
     imitators, paths = {}, {}
     for p in cfg.checkpoints:  # every checkpoint is checked before the first episode is played

@@ -16,12 +16,12 @@ log = logging.getLogger(__name__)
 
 def generate(cfg: DictConfig) -> dict:
     """Build the configured player and make sure its dataset exists; return the info dict."""
+    check_generate(cfg)  # every value, before any heavy import or expensive work
     from hydra.utils import instantiate
 
     from bc_lightning.data.generate import ensure_dataset
     from bc_lightning.data.protocol import Protocol
 
-    check_generate(cfg)
     player = instantiate(cfg.player)
     protocol = Protocol.from_config(cfg.data.protocol)
     _, info = ensure_dataset(

@@ -109,6 +109,7 @@ def traversal_figure(frames: np.ndarray, labels: list[str], values: np.ndarray, 
 
 
 def synthesize(cfg: DictConfig) -> dict:
+    check_synthesize(cfg)  # every value, before any heavy import or expensive work
     from hydra.utils import instantiate
     from torch.utils.tensorboard import SummaryWriter
 
@@ -117,7 +118,6 @@ def synthesize(cfg: DictConfig) -> dict:
     from bc_lightning.models import load_imitator
     from bc_lightning.train import build_datamodule
 
-    check_synthesize(cfg)
     game = check_game(cfg.game.name)
     model = load_imitator(cfg.ckpt, game=game, n_actions=n_actions(game))
     if not hasattr(model, "decoder"):

@@ -74,13 +74,13 @@ def _resolve_ckpt(ckpt_path: str | None, out_dir: Path) -> str | None:
 
 def train(cfg: DictConfig) -> dict:
     """Run the whole pipeline for one (game, model) and return the metrics dict."""
+    check_train(cfg)  # every value, before any heavy import or expensive work
     import lightning as L
     from hydra.utils import instantiate
 
     from bc_lightning.games import check_game
 
     t0 = time.time()
-    check_train(cfg)  # every value, the evaluation conditions included, before anything is loaded
     game = check_game(cfg.game.name)
     out_dir = Path(cfg.paths.output_dir)
     L.seed_everything(cfg.seed, workers=True)
