@@ -176,3 +176,107 @@ def test_datamodule_batches_and_ddp_shards(tiny_dataset):
     assert len(a) == len(b) and len(a | b) >= len(dm.train_set) - 1
     # A rank's batch is read from disk on demand: the dataset object holds no frames.
     assert sum(np.asarray(v).nbytes for v in vars(dm.train_set).values() if isinstance(v, np.ndarray)) < 1e6
+
+
+def _copy_dataset(reader: DatasetReader, cache_root: Path) -> Path:
+    """A copy of the session's dataset under ``cache_root``, where ensure_dataset will look for it."""
+    import shutil
+
+    copy = cache_root / Path(reader.root).name
+    shutil.copytree(reader.root, copy)
+    (copy / ".lock").unlink(missing_ok=True)
+    return copy
+
+
+def _all_bytes(root: Path) -> dict[str, bytes]:
+    return {p.relative_to(root).as_posix(): p.read_bytes() for p in sorted(root.rglob("*"))
+            if p.is_file() and p.name != ".lock"}
+
+
+@pytest.mark.parametrize("damage", ["corrupt_frames", "truncated_frames", "missing_labels"])
+def test_repair_advice_followed_literally_gives_the_same_bytes(tiny_dataset, breakout_player, tiny_protocol,
+                                                               tmp_path, damage):
+    import re
+
+    reader, _, _ = tiny_dataset
+    copy = _copy_dataset(reader, tmp_path)
+    want = _all_bytes(copy)
+    frames = copy / "trajectories" / "00004.frames.npy"
+    if damage == "corrupt_frames":
+        data = bytearray(frames.read_bytes())
+        data[-300] ^= 0xFF
+        frames.write_bytes(bytes(data))
+    elif damage == "truncated_frames":
+        frames.write_bytes(frames.read_bytes()[:-100])
+    else:
+        (copy / "trajectories" / "00004.labels.npy").unlink()
+    with pytest.raises(DatasetError) as e:
+        ensure_dataset("Breakout", breakout_player, tiny_protocol, tmp_path, n_envs=6)
+    advice = re.search(r"Delete (\S+), then rerun the same command", str(e.value))
+    assert advice, str(e.value)
+    Path(advice.group(1)).unlink()  # exactly what the message says, nothing more
+    _, info = ensure_dataset("Breakout", breakout_player, tiny_protocol, tmp_path, n_envs=6)
+    assert info["generated"]
+    assert _all_bytes(copy) == want, "the regenerated dataset is byte-identical, manifest included"
+
+
+def _read_only(monkeypatch, root: Path) -> None:
+    """Make ``root`` read-only storage: permissions, and (as root, who ignores them) refused writes."""
+    import builtins
+    import errno
+    import os
+
+    for p in [root, *root.rglob("*")]:
+        p.chmod(0o555 if p.is_dir() else 0o444)
+    if os.geteuid() != 0:
+        return
+    prefix = str(root)
+    real_open, real_os_open = builtins.open, os.open
+    writes = os.O_WRONLY | os.O_RDWR | os.O_CREAT | os.O_TRUNC
+
+    def refuse(path):
+        raise OSError(errno.EROFS, "Read-only file system", str(path))
+
+    def fake_open(file, mode="r", *a, **kw):
+        if str(file).startswith(prefix) and any(c in mode for c in "wax+"):
+            refuse(file)
+        return real_open(file, mode, *a, **kw)
+
+    def fake_os_open(path, flags, *a, **kw):
+        if str(path).startswith(prefix) and flags & writes:
+            refuse(path)
+        return real_os_open(path, flags, *a, **kw)
+
+    monkeypatch.setattr(builtins, "open", fake_open)
+    monkeypatch.setattr(os, "open", fake_os_open)
+
+
+def test_complete_dataset_on_read_only_storage_is_read(tiny_dataset, breakout_player, tiny_protocol, tmp_path,
+                                                       monkeypatch):
+    reader, _, _ = tiny_dataset
+    copy = _copy_dataset(reader, tmp_path / "ro")
+    incomplete = _copy_dataset(reader, tmp_path / "ro_incomplete")
+    (incomplete / "manifest.json").unlink()
+    try:
+        _read_only(monkeypatch, tmp_path / "ro")
+        _read_only(monkeypatch, tmp_path / "ro_incomplete")
+        ro, info = ensure_dataset("Breakout", breakout_player, tiny_protocol, tmp_path / "ro", n_envs=6)
+        assert _checksums(ro) == _checksums(reader) and not info["generated"]
+        assert not (copy / ".lock").exists()
+        with pytest.raises(DatasetError, match="cannot be written. Set data.cache_root"):
+            ensure_dataset("Breakout", breakout_player, tiny_protocol, tmp_path / "ro_incomplete", n_envs=6)
+    finally:
+        monkeypatch.undo()
+        for p in [tmp_path, *tmp_path.rglob("*")]:
+            p.chmod(0o755 if p.is_dir() else 0o644)
+
+
+def test_lock_never_follows_a_symlink(tiny_dataset, breakout_player, tiny_protocol, tmp_path):
+    reader, _, _ = tiny_dataset
+    copy = _copy_dataset(reader, tmp_path)
+    victim = tmp_path / "precious.txt"
+    victim.write_text("keep me\n")
+    (copy / ".lock").symlink_to(victim)
+    with pytest.raises(DatasetError, match=r"\.lock is a symbolic link"):
+        ensure_dataset("Breakout", breakout_player, tiny_protocol, tmp_path, n_envs=6)
+    assert victim.read_text() == "keep me\n"

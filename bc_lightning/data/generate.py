@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import errno
 import fcntl
 import logging
+import os
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -19,6 +21,7 @@ from bc_lightning.data.store import (
     atomic_write_json,
     check_trajectory_files,
     committed_records,
+    traj_paths,
     write_trajectory,
 )
 from bc_lightning.envs import make_vec_env
@@ -34,17 +37,42 @@ def dataset_name(game: str, player: Player, protocol: Protocol) -> str:
     return f"{game}-{player.identity[:12]}-{protocol.digest()}"
 
 
+_READ_ONLY = {errno.EACCES, errno.EPERM, errno.EROFS}
+
+
 @contextmanager
 def _lock(root: Path):
-    root.mkdir(parents=True, exist_ok=True)
-    with open(root / ".lock", "w") as f:
+    """Hold ``root/.lock`` exclusively; yields False, holding nothing, where ``root`` is read-only.
+
+    The lock file is opened without truncation and never through a symbolic link, so it can
+    never damage another file.
+    """
+    lock_p = root / ".lock"
+    fd = None
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        fd = os.open(lock_p, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
+    except OSError as e:
+        if e.errno == errno.ELOOP:
+            raise DatasetError(f"{lock_p} is a symbolic link; a dataset's lock must be its own file. "
+                               f"Remove it (rm {lock_p}) and rerun.") from None
+        if e.errno not in _READ_ONLY:
+            raise
+        # Read-only storage: a complete dataset can still be read, and nothing can be written.
+        log.info("%s is not writable (%s): reading without a lock", root, e.strerror)
+    if fd is None:
+        yield False
+        return
+    try:
         try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             # Another process (another DDP rank, another sweep job) is generating the same data.
             log.info("waiting for another process that is generating %s", root)
-            fcntl.flock(f, fcntl.LOCK_EX)
-        yield
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        yield True
+    finally:
+        os.close(fd)
 
 
 def _manifest(game: str, player: Player, protocol: Protocol, records: list[dict]) -> dict:
@@ -111,29 +139,40 @@ def ensure_dataset(
     root = Path(cache_root).expanduser() / dataset_name(game, player, protocol)
     t0 = time.time()
     generated = 0
-    with _lock(root):
+    with _lock(root) as writable:
         manifest_p = root / "manifest.json"
+        target = n
         if manifest_p.is_file():
             try:
                 reader = DatasetReader(root, game=game, player_identity=player.identity, verify="none")
-                if len(reader) >= n:
-                    reader = DatasetReader(root, game=game, player_identity=player.identity, verify=verify)
-                    log.info("reusing dataset %s (%d trajectories)", root, len(reader))
-                    return reader, _info(reader.records[:n], root, 0, 0.0, False)
             except DatasetError as e:
                 raise DatasetError(f"{e} Use another data.cache_root, or delete {root} to regenerate it.") from e
+            # Trajectories whose record was deleted (what a damaged file's error advises) are
+            # regenerated, and the manifest is rewritten with all it listed.
+            deleted = [r["index"] for r in reader.records if not traj_paths(root, r["index"])[2].is_file()]
+            if len(reader) >= n and not deleted:
+                reader = DatasetReader(root, game=game, player_identity=player.identity, verify=verify)
+                log.info("reusing dataset %s (%d trajectories)", root, len(reader))
+                return reader, _info(reader.records[:n], root, 0, 0.0, False)
+            if deleted:
+                log.warning("regenerating deleted trajectories %s of %s", deleted, root)
+            target = max(n, len(reader))
+        if not writable:
+            raise DatasetError(
+                f"the dataset at {root} is missing or incomplete, and {root} cannot be written. Set "
+                "data.cache_root=<a writable folder> (or generate it there first).")
         done = committed_records(root)
         for rec in list(done.values()):
-            if rec["index"] < n:
+            if rec["index"] < target:
                 try:
                     check_trajectory_files(root, rec, full=True)
                 except DatasetError as e:
                     log.warning("%s; regenerating trajectory %d", e, rec["index"])
                     (root / "trajectories" / f"{rec['index']:05d}.json").unlink()
                     done.pop(rec["index"])
-        todo = [s for s in protocol.specs(n) if s.index not in done]
+        todo = [s for s in protocol.specs(target) if s.index not in done]
         if done:
-            log.info("resuming %s: %d of %d trajectories already committed", root, len(done), n)
+            log.info("resuming %s: %d of %d trajectories already committed", root, len(done), target)
         if todo:
             env = make_vec_env(
                 game,
@@ -149,11 +188,11 @@ def ensure_dataset(
                 done[ep.spec.index] = write_trajectory(root, ep)
                 k = len(done)
                 if k % report_every == 0:
-                    log.info("%d/%d trajectories", k, n)
+                    log.info("%d/%d trajectories", k, target)
 
             generated = rollout(env, player, todo, commit)
             env.close()
-        records = [done[i] for i in range(n)]
+        records = [done[i] for i in range(target)]
         # Committed trajectories beyond n (from a larger earlier request) stay listed.
         while len(records) in done:
             records.append(done[len(records)])

@@ -106,9 +106,10 @@ def _npy_data_offset(path: Path) -> tuple[int, tuple[int, ...]]:
 def check_trajectory_files(root: Path, rec: dict, *, full: bool) -> None:
     """Raise :class:`DatasetError` naming the file if a committed trajectory is truncated or corrupt."""
     frames_p, labels_p, _ = traj_paths(root, rec["index"])
+    fix = repair_advice(root, rec["index"])
     for p in (frames_p, labels_p):
         if not p.is_file():
-            raise DatasetError(f"{p} is missing although {root / 'manifest.json'} lists it. Regenerate the dataset.")
+            raise DatasetError(f"{p} is missing although {root / 'manifest.json'} lists it. {fix}")
     try:
         offset, shape = _npy_data_offset(frames_p)
     except Exception as e:
@@ -117,12 +118,20 @@ def check_trajectory_files(root: Path, rec: dict, *, full: bool) -> None:
     if shape != (rec["length"] + 3, 84, 84) or frames_p.stat().st_size != want:
         raise DatasetError(
             f"{frames_p} is truncated or has the wrong shape: {frames_p.stat().st_size} bytes, shape {shape}; "
-            f"expected {want} bytes for {rec['length']} steps. Delete it and its .json to regenerate it."
+            f"expected {want} bytes for {rec['length']} steps. {fix}"
         )
     if full:
         for p, key in ((frames_p, "frames_sha256"), (labels_p, "labels_sha256")):
             if sha256_file(p) != rec[key]:
-                raise DatasetError(f"{p} is corrupt: its checksum does not match the record. Delete it and its .json to regenerate it.")
+                raise DatasetError(f"{p} is corrupt: its checksum does not match the record. {fix}")
+
+
+def repair_advice(root: Path, index: int) -> str:
+    """What to do about a damaged trajectory; following it regenerates the same bytes."""
+    record_p = traj_paths(root, index)[2]
+    # Removing the record un-commits the trajectory: the next run deletes its data files and
+    # plays it again from the same seed.
+    return f"Delete {record_p}, then rerun the same command: trajectory {index} is regenerated, byte for byte."
 
 
 def committed_records(root: Path) -> dict[int, dict]:
@@ -208,7 +217,8 @@ class DatasetReader:
             offset, _ = _npy_data_offset(frames_p)
             labels = np.load(labels_p)
             if labels.dtype != LABEL_DTYPE or len(labels) != rec["length"]:
-                raise DatasetError(f"{labels_p} does not match its record ({len(labels)} labels, {rec['length']} steps).")
+                raise DatasetError(f"{labels_p} does not match its record ({len(labels)} labels, {rec['length']} "
+                                   f"steps). {repair_advice(self.root, index)}")
             t = Trajectory(rec, os.open(frames_p, os.O_RDONLY), offset, labels)
             self._trajs[index] = t
         return t
@@ -218,7 +228,8 @@ class DatasetReader:
         tr = self.trajectory(index)
         buf = os.pread(tr.fd, 4 * FRAME_BYTES, tr.offset + t * FRAME_BYTES)
         if len(buf) != 4 * FRAME_BYTES:
-            raise DatasetError(f"{traj_paths(self.root, index)[0]} is truncated at step {t}.")
+            raise DatasetError(f"{traj_paths(self.root, index)[0]} is truncated at step {t}. "
+                               f"{repair_advice(self.root, index)}")
         return np.frombuffer(buf, np.uint8).reshape(4, 84, 84)
 
     def frames(self, index: int) -> np.ndarray:
