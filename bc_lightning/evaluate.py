@@ -46,8 +46,7 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
         summary_row,
         write_per_episode_csv,
     )
-    from bc_lightning.evaluation.callback import action_labels
-    from bc_lightning.games import check_game, n_actions
+    from bc_lightning.games import action_labels, check_game, n_actions
     from bc_lightning.models import load_imitator
 
     game = check_game(cfg.game.name)

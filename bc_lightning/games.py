@@ -36,3 +36,15 @@ def env_id(game: str) -> str:
 
 def n_actions(game: str) -> int:
     return GAMES[check_game(game)]
+
+
+def action_labels(game: str) -> list[str]:
+    """The meanings of ``game``'s minimal action set, in action-id order, e.g. Breakout's
+    ``['NOOP', 'FIRE', 'RIGHT', 'LEFT']``, read from the emulator."""
+    from bc_lightning.envs import make_env
+
+    env = make_env(game)
+    try:
+        return list(env.unwrapped.get_action_meanings())
+    finally:
+        env.close()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 #: Table III: game -> model -> (interpolatory %, extrapolatory %).
 TABLE3: dict[str, dict[str, tuple[float, float]]] = {
     "BeamRider": {"combined": (76.4, 72.0), "cnn": (77.9, 73.8), "separate": (53.0, 47.4)},
@@ -132,9 +134,10 @@ def player_deviation(cfg, player=None) -> str | None:
     """
     if player is not None and getattr(player, "paper_player", False):
         return None
-    target = str((cfg.get("player") or {}).get("_target_", "")).rsplit(".", 1)[-1]
+    pcfg = cfg.get("player") or {}
+    target = str(pcfg.get("_target_", "")).rsplit(".", 1)[-1]
     kind = _PLAYER_KINDS.get(target, target or "unknown")
-    name = getattr(player, "name", None)
+    name = getattr(player, "name", None) or (Path(str(pcfg["path"])).name if pcfg.get("path") else None)
     return f"player {name or kind} (paper: {PROTOCOL['player']})"
 
 

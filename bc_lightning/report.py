@@ -82,10 +82,7 @@ def markdown(rows: list[dict]) -> str:
 
 def fig3(root: Path) -> tuple[Path, Path]:
     """Ending validation accuracy against training trajectories, from a Fig. 3 multirun."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure  # not pyplot: no backend switch, no global figure registry
 
     pts = []
     for p in sorted(root.rglob("results.json")):
@@ -104,7 +101,8 @@ def fig3(root: Path) -> tuple[Path, Path]:
         w.writerows(pts)
     x = [p[0] for p in pts]
     y = [p[2] for p in pts]
-    fig, ax = plt.subplots(figsize=(5, 3.5), dpi=120)
+    fig = Figure(figsize=(5, 3.5), dpi=120)
+    ax = fig.subplots()
     ax.plot(x, y, "o-", label="ours: ending validation accuracy")
     if 240 in x:
         ax.plot([240], [y[x.index(240)]], "r*", ms=14, label="240 trajectories (the paper's split)")

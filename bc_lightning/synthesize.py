@@ -66,13 +66,11 @@ def decode(model, z: np.ndarray, batch: int = 256) -> tuple[np.ndarray, np.ndarr
 
 def stack_grid(frames: np.ndarray, titles: list[str], path: Path, suptitle: str):
     """One row per stack, its 4 frames (oldest first) side by side; saves a PNG, returns the figure."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure  # not pyplot: no backend switch, no global figure registry
 
     n = len(frames)
-    fig, axes = plt.subplots(n, 4, figsize=(6, 1.6 * n + 0.4), dpi=100, squeeze=False)
+    fig = Figure(figsize=(6, 1.6 * n + 0.4), dpi=100)
+    axes = fig.subplots(n, 4, squeeze=False)
     for r in range(n):
         for c in range(4):
             ax = axes[r, c]
@@ -91,12 +89,10 @@ def stack_grid(frames: np.ndarray, titles: list[str], path: Path, suptitle: str)
 
 def traversal_figure(frames: np.ndarray, labels: list[str], values: np.ndarray, path: Path, title: str):
     """One latent's sweep: the newest decoded frame at each value, annotated with the predicted action."""
-    import matplotlib
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, len(frames), figsize=(1.3 * len(frames), 1.9), dpi=100, squeeze=False)
+    fig = Figure(figsize=(1.3 * len(frames), 1.9), dpi=100)
+    axes = fig.subplots(1, len(frames), squeeze=False)
     for k, ax in enumerate(axes[0]):
         ax.imshow(frames[k, -1], cmap="gray", vmin=0, vmax=1)
         ax.set_xticks([])
@@ -113,8 +109,7 @@ def synthesize(cfg: DictConfig) -> dict:
     from hydra.utils import instantiate
     from torch.utils.tensorboard import SummaryWriter
 
-    from bc_lightning.evaluation.callback import action_labels
-    from bc_lightning.games import check_game, n_actions
+    from bc_lightning.games import action_labels, check_game, n_actions
     from bc_lightning.models import load_imitator
     from bc_lightning.train import build_datamodule
 
@@ -165,9 +160,6 @@ def synthesize(cfg: DictConfig) -> dict:
         labels = [meanings[i] for i in p.argmax(1)]
         fig = traversal_figure(f, labels, values, tdir / f"latent_{k:02d}.png", f"{game}: latent {k} over ±3σ")
         tb.add_figure(f"traversal/latent_{k:02d}", fig)
-        import matplotlib.pyplot as plt
-
-        plt.close("all")
     tb.close()
     (out / "synthesize.json").write_text(json.dumps(summary, indent=2))
     return summary

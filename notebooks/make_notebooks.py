@@ -43,7 +43,7 @@ stack = reader.stack(0, min(10, rec["length"] - 1))
 for c, ax in enumerate(axes):
     ax.imshow(stack[c], cmap="gray"); ax.set_title(f"t-{3 - c}" if c < 3 else "t"); ax.axis("off")
 plt.suptitle("one training sample: the 4-frame stack, newest last"); plt.show()'''),
-        ("code", '''from bc_lightning.evaluation.callback import action_labels
+        ("code", '''from bc_lightning.games import action_labels
 labels = action_labels(reader.game)
 sel = np.concatenate([reader.trajectory(i).labels["selected"] for i in range(len(reader))])
 rep = np.concatenate([reader.trajectory(i).labels["repeated"] for i in range(len(reader))])
@@ -66,7 +66,7 @@ from bc_lightning.data.store import DatasetReader
 from bc_lightning.data.datamodule import StackDataset
 from bc_lightning.models import load_imitator
 from bc_lightning.synthesize import decode, action_groups
-from bc_lightning.evaluation.callback import action_labels
+from bc_lightning.games import action_labels
 model = load_imitator(os.environ["BC_CKPT"])
 reader = DatasetReader(os.environ["BC_DATASET"], verify="none")
 ds = StackDataset(reader, list(range(len(reader))))

@@ -127,3 +127,24 @@ def test_evaluate_command_refuses_wrong_checkpoint_then_runs(tmp_path, breakout_
     assert ("(reduced: interpolatory episodes 3 (paper 300); extrapolatory episodes 2 (paper 300); "
             "extrapolatory capped at 200 steps per episode)") in text
     assert json.loads((tmp_path / "results.json").read_text())["game"] == "Breakout"
+
+
+def test_figures_leave_the_matplotlib_backend_alone(tmp_path):
+    """Library figures are bare Figures: the user's backend is never switched, PNGs still render."""
+    import matplotlib
+
+    from bc_lightning.evaluation.algorithm1 import confusion_figure
+    from bc_lightning.synthesize import stack_grid, traversal_figure
+
+    matplotlib.use("svg")  # whatever the user chose
+    try:
+        fig = confusion_figure(np.eye(4, dtype=int) * 5, ["NOOP", "FIRE", "RIGHT", "LEFT"], "t")
+        fig.savefig(tmp_path / "c.png")
+        frames = np.random.default_rng(0).random((2, 4, 84, 84)).astype(np.float32)
+        stack_grid(frames, ["a", "b"], tmp_path / "s.png", "s")
+        traversal_figure(frames, ["NOOP", "FIRE"], np.array([-1.0, 1.0]), tmp_path / "t.png", "t")
+        assert matplotlib.get_backend().lower() == "svg"
+        for name in ("c.png", "s.png", "t.png"):
+            assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    finally:
+        matplotlib.use("Agg")

@@ -27,8 +27,7 @@ def quick_run(tmp_path_factory, cache):  # noqa: F811
 
 
 def test_action_groups_for_every_game():
-    from bc_lightning.evaluation.callback import action_labels
-    from bc_lightning.games import GAMES
+    from bc_lightning.games import GAMES, action_labels
     from bc_lightning.synthesize import action_groups
 
     enduro = action_groups(action_labels("Enduro"))
@@ -73,22 +72,86 @@ def test_synthesize_refuses_a_cnn_checkpoint(tmp_path):
         synthesize(cfg)
 
 
-def test_protocol_deviations_are_empty_only_for_the_paper_protocol():
-    from hydra import compose, initialize_config_dir
+class _PaperPlayer:
+    """Stands for the paper's own player (an SB2 zoo v1.4 DQN), which no loader here provides."""
 
-    from bc_lightning import conf_dir
+    name = "sb2-zoo-dqn"
+    paper_player = True
+
+
+def test_protocol_deviations_are_empty_only_for_the_paper_protocol():
     from bc_lightning.paper import protocol_deviations
 
     with initialize_config_dir(str(conf_dir()), version_base="1.3"):
-        assert protocol_deviations(compose("train", overrides=["game=Pong", "model=separate"])) == []
+        paper = compose("train", overrides=["game=Pong", "model=separate"])
         reduced = compose("train", overrides=["game=Pong", "data.protocol.trajectories=30", "epochs=10",
                                               "data.protocol.max_steps=5000", "eval.extrapolatory.episodes=60",
                                               "eval.interpolatory.sticky_p=0.0", "eval.extrapolatory.conditions=[[30,1]]"])
-    assert protocol_deviations(reduced) == [
+    assert protocol_deviations(paper, player=_PaperPlayer()) == []
+    # Every player this project can load is not the paper's: the label says so.
+    assert protocol_deviations(paper) == ["player embedded PPO (paper: SB2 zoo v1.4 DQN)"]
+    assert protocol_deviations(reduced, player=_PaperPlayer()) == [
         "trajectories 30 (paper 300)", "capped at 5000 steps per trajectory", "epochs 10 (paper 20)",
         "interpolatory sticky p 0.0 (paper 0.25)", "extrapolatory episodes 60 (paper 300)",
         "extrapolatory start mix [[30, 1]] (paper [[150, 1]])"]
-    assert protocol_deviations(reduced, evaluation=False)[-1] == "epochs 10 (paper 20)"
+    assert protocol_deviations(reduced, evaluation=False, player=_PaperPlayer())[-1] == "epochs 10 (paper 20)"
+
+
+#: One knob per case: (overrides, text the label must contain).
+KNOBS = [
+    (["trainer.max_epochs=5"], "trainer.max_epochs 5"),
+    (["+trainer.limit_train_batches=10"], "limit_train_batches 10"),
+    (["+trainer.limit_val_batches=0.5"], "limit_val_batches 0.5"),
+    (["debug=fdr"], "debug=fdr"),
+    (["debug=limit"], "debug=limit"),
+    (["data.batch_size=64"], "batch size 64"),
+    (["model.lr=0.01"], "learning rate 0.01"),
+    (["model.l2=0.1"], "λ 0.1"),
+    (["model.alpha=10"], "α 10"),
+    (["model.latent_dim=16"], "latent size 16"),
+    (["model=separate", "model.vae_lr=0.001"], "VAE learning rate 0.001"),
+    (["model=separate", "model.pred_l2=0.1"], "predictor L2 weight λ 0.1"),
+    (["model=separate", "model.latent_dim=8"], "latent size 8"),
+    (["game=Pong", "model=cnn", "model.lr=0.001"], "learning rate 0.001 (paper 0.0001)"),
+    (["trainer.precision=bf16-mixed"], "precision bf16-mixed (paper fp32)"),
+    (["epochs=10"], "epochs 10"),
+    (["data.protocol.trajectories=30"], "trajectories 30"),
+    (["data.protocol.conditions=[[0,1]]"], "start mix [[0, 1]]"),
+    (["data.protocol.max_steps=1000"], "capped at 1000 steps per trajectory"),
+    (["data.protocol.sticky_p=0.5"], "sticky p 0.5"),
+    (["data.protocol.terminal_on_life_loss=false"], "terminal on life loss False"),
+    (["data.split.val_fraction=0.3"], "validation fraction 0.3"),
+    (["data.train_trajectories=60"], "60 training trajectories"),
+    (["eval.interpolatory.episodes=30"], "interpolatory episodes 30"),
+    (["eval.extrapolatory.conditions=[[100,1]]"], "extrapolatory start mix [[100, 1]]"),
+    (["eval.interpolatory.sticky_p=0.0"], "interpolatory sticky p 0.0"),
+    (["eval.extrapolatory.terminal_on_life_loss=false"], "extrapolatory terminal on life loss False"),
+    (["eval.extrapolatory.max_steps=500"], "extrapolatory capped at 500 steps per episode"),
+    (["player=hub"], "player SB3 zoo DQN (paper: SB2 zoo v1.4 DQN)"),
+    (["player=file", "player.path=/agents/ppo_breakout.zip"], "player ppo_breakout.zip (paper: SB2 zoo v1.4 DQN)"),
+    (["player=embedded"], "player embedded PPO (paper: SB2 zoo v1.4 DQN)"),
+]
+
+
+@pytest.mark.parametrize(("overrides", "named"), KNOBS, ids=[" ".join(o) for o, _ in KNOBS])
+def test_label_names_every_knob(overrides, named):
+    from bc_lightning.paper import protocol_deviations
+
+    with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+        cfg = compose("train", overrides=overrides)
+    paper_player = None if overrides[0].startswith("player=") else _PaperPlayer()
+    label = "; ".join(protocol_deviations(cfg, player=paper_player))
+    assert label and named in label, label
+
+
+def test_evaluate_label_names_a_condition_left_out():
+    from bc_lightning.paper import protocol_deviations
+
+    with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+        cfg = compose("evaluate", overrides=["conditions=[extrapolatory]"])
+    label = protocol_deviations(cfg, training=False, player=_PaperPlayer(),
+                                conditions={c: cfg.eval[c] for c in cfg.conditions})
+    assert label == ["interpolatory not evaluated"]
 
 
 def test_table3_skips_and_lists_games_without_a_player(tmp_path, cache):  # noqa: F811

@@ -60,6 +60,8 @@ def test_quick_combined_end_to_end_with_tensorboard(tmp_path, cache):
     assert Path(saved["checkpoints"]["last"]).is_file() and Path(saved["checkpoints"]["best"]).is_file()
     assert (tmp_path / "eval_per_episode.csv").read_text().count("\n") == 1 + 6 + 3
     assert res["val_acc_final"] == saved["val_acc_final"]
+    for named in ("trajectories 18", "limit_train_batches 40", "interpolatory episodes 6", "player embedded-ppo-Breakout"):
+        assert named in saved["label"], (named, saved["label"])
 
     ea = EventAccumulator(str(tmp_path / "tensorboard"), size_guidance={"images": 0, "tensors": 0})
     ea.Reload()
@@ -158,3 +160,29 @@ def test_ddp_two_cpu_ranks_train_disjoint_shards(tmp_path, cache):
     assert not set(got[0]["hashes"]) & set(got[1]["hashes"])
     model = load_imitator(tmp_path / "checkpoints" / "last.ckpt", game="Breakout", n_actions=4)
     assert model.hparams.model_name == "cnn"
+
+
+@pytest.mark.parametrize("model", ["combined", "cnn", "separate"])
+def test_debug_fdr_skips_algorithm1_and_the_logger(tmp_path, cache, model, one_torch_thread):
+    from bc_lightning.train import train
+
+    res = train(_cfg(tmp_path, cache, f"model={model}", "debug=fdr"))
+    assert res["model"] == model and res["val_acc_final"] is not None
+    assert "interpolatory" not in res and "extrapolatory" not in res, "no 600-episode evaluation"
+    assert not (tmp_path / "tensorboard").exists() and not (tmp_path / "eval_per_episode.csv").exists()
+    assert "debug=fdr" in res["label"] and "fast_dev_run" in res["label"]
+
+
+def test_debug_limit_is_obeyed_by_the_separate_vae(tmp_path, cache, one_torch_thread):
+    from bc_lightning.train import train
+
+    with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+        cfg = compose("train", overrides=[
+            f"paths.output_dir={tmp_path}", f"paths.cache_dir={cache.parent}", *DATA, "model=separate", "debug=limit",
+            "callbacks.progress_bar=null", "eval.interpolatory.episodes=2", "eval.extrapolatory.episodes=2",
+            "callbacks.algorithm1.n_envs=2", "callbacks.algorithm1.workers=0"])
+    res = train(cfg)
+    # debug=limit: 1 + 1 stages of 10 batches, not the paper's 20 + 20 epochs.
+    assert res["epochs_trained"] == 2 and res["global_steps"] == 2 * 10
+    assert (tmp_path / "checkpoints" / "stage1_vae.ckpt").is_file()
+    assert "debug=limit" in res["label"] and "limit_train_batches 10" in res["label"]

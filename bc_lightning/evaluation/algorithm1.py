@@ -166,14 +166,13 @@ def write_per_episode_csv(path: Path, results: Mapping[str, dict]) -> None:
 
 def confusion_figure(conf: np.ndarray, labels: list[str], title: str):
     """A matplotlib figure of a row-normalised confusion matrix (rows: player, cols: imitator)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    # A bare Figure, not pyplot: no global backend switch and no figure registry in a library.
+    from matplotlib.figure import Figure
 
     conf = np.asarray(conf, float)
     norm = conf / np.maximum(conf.sum(1, keepdims=True), 1)
-    fig, ax = plt.subplots(figsize=(1.0 + 0.6 * len(labels), 0.8 + 0.6 * len(labels)), dpi=100)
+    fig = Figure(figsize=(1.0 + 0.6 * len(labels), 0.8 + 0.6 * len(labels)), dpi=100)
+    ax = fig.subplots()
     ax.imshow(norm, vmin=0, vmax=1, cmap="Blues")
     ax.set_xticks(range(len(labels)), labels, rotation=60, ha="right", fontsize=7)
     ax.set_yticks(range(len(labels)), labels, fontsize=7)

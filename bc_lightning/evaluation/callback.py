@@ -16,18 +16,10 @@ from bc_lightning.evaluation.algorithm1 import (
     summary_row,
     write_per_episode_csv,
 )
+from bc_lightning.games import action_labels
 from bc_lightning.players.base import Player
 
 log = logging.getLogger(__name__)
-
-
-def action_labels(game: str) -> list[str]:
-    from bc_lightning.envs import make_env
-
-    env = make_env(game)
-    labels = env.unwrapped.get_action_meanings()
-    env.close()
-    return labels
 
 
 def log_condition(trainer: L.Trainer, prefix: str, res: dict, labels: list[str], step: int) -> None:
