@@ -73,7 +73,7 @@ def markdown(rows: list[dict]) -> str:
         out.append(
             f"| {r['game']} | {r['model']} | {_cell(r, 'interpolatory')} | {paper[0] if paper else '—'} | "
             f"{_cell(r, 'extrapolatory')} | {paper[1] if paper else '—'} | {ours_n} | "
-            f"{f'{t1[0]:,} / {t1[1]:,}' if t1 else '—'} | {r.get('player', '')}{' (reduced: ' + r['label'] + ')' if r.get('label') else ''} |"
+            f"{f'{t1[0]:,} / {t1[1]:,}' if t1 else '—'} | {r.get('player', '')}{' (departs from the paper: ' + r['label'] + ')' if r.get('label') else ''} |"
         )
     if skipped:
         out += ["", f"Not run, no player available (nothing was substituted): {', '.join(skipped)}."]

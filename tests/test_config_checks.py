@@ -178,3 +178,20 @@ def test_ctrl_c_exits_quietly(tmp_path):
     assert p.returncode == 130, err
     assert "Traceback" not in err + out, err
     assert "BrokenPipeError" not in err
+
+
+def test_full_disk_and_unwritable_folder_are_one_line(capsys, monkeypatch):
+    """OSErrors of storage (no space, read-only, no permission) name the file and the fix."""
+    import errno
+
+    from bc_lightning.config_checks import cli_errors
+
+    monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
+    for code, text in ((errno.ENOSPC, "No space left on device"), (errno.EROFS, "Read-only file system")):
+        with pytest.raises(SystemExit) as e, cli_errors():
+            raise OSError(code, text, "/data/cache/datasets/x/trajectories/00001.frames.npy.tmp")
+        err = capsys.readouterr().err
+        assert e.value.code == 2 and text in err and "00001.frames.npy.tmp" in err and "data.cache_root" in err
+    # A bug is not an expected error: its traceback stays.
+    with pytest.raises(ZeroDivisionError), cli_errors():
+        1 / 0
