@@ -277,27 +277,28 @@ def check_trainer(cfg: DictConfig, model_name: str) -> None:
                 "counts.")
 
 
-def check_ckpt(path: str | Path, cfg: DictConfig, model_name: str, key: str = "ckpt_path") -> None:
+def check_ckpt(path: str | Path, cfg: DictConfig, model_name: str, what: str | None = None) -> None:
     """A checkpoint to resume must be an imitator checkpoint of the configured model, game and size."""
     import torch
 
+    what = what or f"ckpt_path={str(path)!r}"
     p = Path(path).expanduser()
     if not p.is_file():
-        raise ConfigError(f"{key}={str(path)!r} is invalid: no such file. Give a .ckpt file, or ckpt_path=last.")
+        raise ConfigError(f"{what} is invalid: no such file. Give a .ckpt file, or ckpt_path=last.")
     try:
         hp = torch.load(p, map_location="cpu", weights_only=True, mmap=True).get("hyper_parameters") or {}
     except Exception as e:  # noqa: BLE001 - any unreadable file is the same user error
-        raise ConfigError(f"{key}={str(path)!r} is not a readable Lightning checkpoint ({type(e).__name__}).") from e
+        raise ConfigError(f"{what} is not a readable Lightning checkpoint ({type(e).__name__}).") from e
     if hp.get("model_name") != model_name or hp.get("game") != cfg.game.name:
         raise ConfigError(
-            f"{key}={str(path)!r} is a {hp.get('model_name')} checkpoint for {hp.get('game')}, but this run trains "
+            f"{what} is a {hp.get('model_name')} checkpoint for {hp.get('game')}, but this run trains "
             f"model={model_name} on {cfg.game.name}. Pass model={hp.get('model_name')} game={hp.get('game')}, or "
             "another checkpoint.")
     differ = [f"{k}={hp[k]!r} (config {cfg.model[k]!r})" for k in cfg.model
               if k != "_target_" and k in hp and hp[k] != cfg.model[k] and not k.endswith("epochs")]
     shape = [d for d in differ if d.split("=")[0] in ("latent_dim", "predictor_hidden", "n_actions")]
     if shape:
-        raise ConfigError(f"{key}={str(path)!r} was trained with {', '.join(shape)}; its weights do not fit. "
+        raise ConfigError(f"{what} was trained with {', '.join(shape)}; its weights do not fit. "
                           "Pass the checkpoint's values (e.g. model.latent_dim=...), or another checkpoint.")
 
 
@@ -331,7 +332,14 @@ def check_train(cfg: DictConfig) -> None:
         need = trajectories_needed(Protocol.from_config(cfg.data.protocol), cfg.data.split, cfg.data.train_trajectories)
         check_eval_seeds(cfg, conds, force=force, trajectories=need)
     ckpt = cfg.get("ckpt_path")
-    if ckpt is not None and ckpt != "last":
+    if ckpt == "last":
+        try:
+            last = Path(cfg.paths.output_dir) / "checkpoints" / "last.ckpt"
+        except Exception:  # noqa: BLE001 - no run folder outside a Hydra run: nothing to resume yet
+            last = None
+        if last is not None and last.is_file():
+            check_ckpt(last, cfg, name, what=f"ckpt_path=last ({last})")
+    elif ckpt is not None:
         check_ckpt(ckpt, cfg, name)
 
 

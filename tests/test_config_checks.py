@@ -195,3 +195,21 @@ def test_full_disk_and_unwritable_folder_are_one_line(capsys, monkeypatch):
     # A bug is not an expected error: its traceback stays.
     with pytest.raises(ZeroDivisionError), cli_errors():
         1 / 0
+
+
+def test_resuming_a_run_folder_of_another_model_is_refused(cnn_ckpt, tmp_path, capsys, monkeypatch):
+    """ckpt_path=last in a run folder whose last.ckpt is a CNN, with model=combined: refused up front."""
+    import shutil
+
+    from bc_lightning.train import main
+
+    monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
+    (tmp_path / "checkpoints").mkdir()
+    shutil.copy(cnn_ckpt, tmp_path / "checkpoints" / "last.ckpt")
+    with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+        cfg = compose("train", overrides=[f"paths.output_dir={tmp_path}", f"paths.cache_dir={tmp_path / 'cache'}",
+                                          "model=combined", "ckpt_path=last"])
+    with pytest.raises(SystemExit) as e:
+        main(cfg)
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and "ckpt_path=last" in err and "cnn checkpoint" in err and "model=cnn" in err
