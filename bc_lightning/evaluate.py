@@ -14,7 +14,7 @@ import hydra
 from omegaconf import DictConfig
 
 from bc_lightning import conf_dir
-from bc_lightning.cli_errors import exit_on_user_error
+from bc_lightning.config_checks import check_evaluate, cli_errors, run_cli
 from bc_lightning.paper import protocol_deviations
 
 log = logging.getLogger(__name__)
@@ -35,23 +35,22 @@ def training_seeds(cfg: DictConfig, player) -> set[int]:
 
 
 def evaluate_checkpoints(cfg: DictConfig) -> dict:
+    check_evaluate(cfg)  # every value, before any heavy import or expensive work
     from hydra.utils import instantiate
 
     from bc_lightning.evaluation.algorithm1 import (
         Condition,
+        check_seeds,
         confusion_figure,
         evaluate,
         summary_row,
         write_per_episode_csv,
     )
-    from bc_lightning.evaluation.callback import action_labels
-    from bc_lightning.games import check_game, n_actions
+    from bc_lightning.games import action_labels, check_game, n_actions
     from bc_lightning.models import checkpoint_provenance, load_imitator
     from bc_lightning.players import player_record
 
     game = check_game(cfg.game.name)
-    if not cfg.checkpoints:
-        raise ValueError("give the imitators to evaluate: checkpoints=[path/a.ckpt,path/b.ckpt]")
     imitators, paths, prov = {}, {}, {}
     for p in cfg.checkpoints:  # every checkpoint is checked before the first episode is played
         m = load_imitator(p, game=game, n_actions=n_actions(game))
@@ -66,9 +65,11 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
     seeds = training_seeds(cfg, player)
     out_dir = Path(cfg.paths.output_dir)
     labels = action_labels(game)
+    conds = {cname: Condition.from_config(cfg.eval[cname]) for cname in cfg.conditions}
+    for cond in conds.values():  # every condition before the first episode, with the data's own seeds
+        check_seeds(cond, seeds, force=cfg.force)
     per: dict[str, dict] = {n: {} for n in imitators}
-    for cname in cfg.conditions:
-        cond = Condition.from_config(cfg.eval[cname])
+    for cname, cond in conds.items():
         res = evaluate(player, imitators, game, cond, n_envs=cfg.n_envs, workers=cfg.workers,
                        training_seeds=seeds, force=cfg.force)
         for n, r in res.items():
@@ -78,7 +79,8 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
     results = {
         "game": game,
         "player": player_record(player),
-        "label": "; ".join(protocol_deviations(cfg, training=False)) or None,
+        "label": "; ".join(protocol_deviations(cfg, training=False, player=player,
+                                               conditions={c: cfg.eval[c] for c in cfg.conditions})) or None,
         "imitators": {
             n: {"model": str(imitators[n].hparams.get("model_name")), "checkpoint": paths[n], **prov[n],
                 **{c: summary_row(r) for c, r in per[n].items()}}
@@ -104,11 +106,11 @@ def format_table(results: dict) -> str:
 
 
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="evaluate")
-@exit_on_user_error
 def main(cfg: DictConfig) -> None:
-    results = evaluate_checkpoints(cfg)
+    with cli_errors():
+        results = evaluate_checkpoints(cfg)
     print(format_table(results))
 
 
 if __name__ == "__main__":
-    main()
+    run_cli(main)

@@ -9,13 +9,14 @@ import hydra
 from omegaconf import DictConfig
 
 from bc_lightning import conf_dir
-from bc_lightning.cli_errors import exit_on_user_error
+from bc_lightning.config_checks import check_generate, cli_errors, run_cli
 
 log = logging.getLogger(__name__)
 
 
 def generate(cfg: DictConfig) -> dict:
     """Build the configured player and make sure its dataset exists; return the info dict."""
+    check_generate(cfg)  # every value, before any heavy import or expensive work
     from hydra.utils import instantiate
 
     from bc_lightning.data.generate import ensure_dataset
@@ -46,12 +47,12 @@ def format_summary(info: dict) -> str:
 
 
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="generate")
-@exit_on_user_error
 def main(cfg: DictConfig) -> None:
-    info = generate(cfg)
+    with cli_errors():
+        info = generate(cfg)
     print(format_summary(info))
     log.debug(json.dumps(info))
 
 
 if __name__ == "__main__":
-    main()
+    run_cli(main)

@@ -12,9 +12,9 @@ import argparse
 import csv
 import json
 import logging
-import sys
 from pathlib import Path
 
+from bc_lightning.config_checks import ConfigError, cli_errors, run_cli
 from bc_lightning.models import MODELS
 from bc_lightning.paper import TABLE1, TABLE3
 
@@ -154,7 +154,7 @@ def markdown(rows: list[dict], warnings: list[str] = ()) -> str:
         out.append(
             f"| {r['game']} | {r['model']} | {r.get('weights', '—')} | {_cell(r, 'interpolatory')} | {paper[0] if paper else '—'} | "
             f"{_cell(r, 'extrapolatory')} | {paper[1] if paper else '—'} | {ours_n} | "
-            f"{f'{t1[0]:,} / {t1[1]:,}' if t1 else '—'} | {r.get('player', '')}{' (reduced: ' + r['label'] + ')' if r.get('label') else ''} |"
+            f"{f'{t1[0]:,} / {t1[1]:,}' if t1 else '—'} | {r.get('player', '')}{' (departs from the paper: ' + r['label'] + ')' if r.get('label') else ''} |"
         )
     if skipped:
         out += ["", f"Not run, no player available (nothing was substituted): {', '.join(skipped)}."]
@@ -170,10 +170,7 @@ def markdown(rows: list[dict], warnings: list[str] = ()) -> str:
 
 def fig3(root: Path) -> tuple[Path, Path]:
     """Ending validation accuracy against training trajectories, from a Fig. 3 multirun."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure  # not pyplot: no backend switch, no global figure registry
 
     pts = []
     for p in sorted(root.rglob("results.json")):
@@ -192,7 +189,8 @@ def fig3(root: Path) -> tuple[Path, Path]:
         w.writerows(pts)
     x = [p[0] for p in pts]
     y = [p[2] for p in pts]
-    fig, ax = plt.subplots(figsize=(5, 3.5), dpi=120)
+    fig = Figure(figsize=(5, 3.5), dpi=120)
+    ax = fig.subplots()
     ax.plot(x, y, "o-", label="ours: ending validation accuracy")
     if 240 in x:
         ax.plot([240], [y[x.index(240)]], "r*", ms=14, label="240 trajectories (the paper's split)")
@@ -233,17 +231,17 @@ def main(argv: list[str] | None = None) -> None:
                          "end of training, or the best available")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s: %(message)s")
-    try:
+    with cli_errors():
+        if not args.folder.is_dir():
+            raise ConfigError(f"{str(args.folder)!r} is not a folder: give a run or multirun folder.")
         if args.fig3:
             png, cs = fig3(args.folder)
             print(f"wrote {png} and {cs}")
             print(cs.read_text())
             return
         md, _ = write_report(args.folder, args.weights)
-    except FileNotFoundError as e:
-        sys.exit(str(e))
     print(md.read_text())
 
 
 if __name__ == "__main__":
-    main()
+    run_cli(main)

@@ -149,9 +149,10 @@ def test_evaluate_command_refuses_wrong_checkpoint_then_runs(tmp_path, breakout_
     md, cs = write_report(tmp_path, weights="any")
     text = md.read_text()
     assert "| Breakout | combined | unknown |" in text and "85.8" in text and "| Breakout | cnn | unknown |" in text
-    # A reduced evaluation can never pass for the paper's: the row names what was reduced.
-    assert ("(reduced: interpolatory episodes 3 (paper 300); extrapolatory episodes 2 (paper 300); "
-            "extrapolatory capped at 200 steps per episode)") in text
+    # A reduced evaluation can never pass for the paper's: the row names every departure.
+    assert ("(departs from the paper: interpolatory episodes 3 (paper 300); extrapolatory episodes 2 (paper 300); "
+            "extrapolatory capped at 200 steps per episode; player embedded-ppo-Breakout (paper: SB2 zoo v1.4 DQN))"
+            ) in text
     assert json.loads((tmp_path / "results.json").read_text())["game"] == "Breakout"
 
 
@@ -207,3 +208,24 @@ def test_report_picks_best_deterministically_never_mixes_runs_and_lists_sources(
     text = write_report(tmp_path)[0].read_text()
     assert "| Breakout | combined | best | 80.0 ± 1.0 |" in text
     assert "- Breakout combined: evalA/results.json; runA/results.json" in text and "Left out:" in text
+
+
+def test_figures_leave_the_matplotlib_backend_alone(tmp_path):
+    """Library figures are bare Figures: the user's backend is never switched, PNGs still render."""
+    import matplotlib
+
+    from bc_lightning.evaluation.algorithm1 import confusion_figure
+    from bc_lightning.synthesize import stack_grid, traversal_figure
+
+    matplotlib.use("svg")  # whatever the user chose
+    try:
+        fig = confusion_figure(np.eye(4, dtype=int) * 5, ["NOOP", "FIRE", "RIGHT", "LEFT"], "t")
+        fig.savefig(tmp_path / "c.png")
+        frames = np.random.default_rng(0).random((2, 4, 84, 84)).astype(np.float32)
+        stack_grid(frames, ["a", "b"], tmp_path / "s.png", "s")
+        traversal_figure(frames, ["NOOP", "FIRE"], np.array([-1.0, 1.0]), tmp_path / "t.png", "t")
+        assert matplotlib.get_backend().lower() == "svg"
+        for name in ("c.png", "s.png", "t.png"):
+            assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    finally:
+        matplotlib.use("Agg")
