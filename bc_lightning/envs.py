@@ -37,6 +37,8 @@ from bc_lightning.games import env_id, n_actions
 log = logging.getLogger(__name__)
 
 gym.register_envs(ale_py)
+# ale-py prints its version banner for every emulator it starts; errors still print.
+ale_py.ALEInterface.setLoggerMode(ale_py.LoggerMode.Error)
 
 FRAME_SHAPE = (84, 84)
 STACK = 4

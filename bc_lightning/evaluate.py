@@ -14,6 +14,7 @@ import hydra
 from omegaconf import DictConfig
 
 from bc_lightning import conf_dir
+from bc_lightning.console import quiet_console
 from bc_lightning.paper import protocol_deviations
 
 log = logging.getLogger(__name__)
@@ -29,6 +30,7 @@ def training_seeds(cfg: DictConfig, player) -> set[int]:
     seeds = {s.seed for s in protocol.specs(max(protocol.trajectories, 2000))}
     manifest = Path(cfg.data.cache_root).expanduser() / dataset_name(cfg.game.name, player, protocol) / "manifest.json"
     if manifest.is_file():
+        log.info("dataset (its episode seeds are kept out of the evaluation): %s", manifest.parent)
         seeds |= {r["seed"] for r in json.loads(manifest.read_text())["trajectories"]}
     return seeds
 
@@ -48,6 +50,7 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
     from bc_lightning.models import load_imitator
 
     game = check_game(cfg.game.name)
+    log.info("run folder: %s", cfg.paths.output_dir)
     if not cfg.checkpoints:
         raise ValueError("give the imitators to evaluate: checkpoints=[path/a.ckpt,path/b.ckpt]")
     imitators, paths = {}, {}
@@ -78,7 +81,7 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
         "label": "; ".join(protocol_deviations(cfg, training=False)) or None,
         "imitators": {
             n: {"model": str(imitators[n].hparams.get("model_name")), "checkpoint": paths[n],
-                **{c: summary_row(r) for c, r in per[n].items()}}
+                **{c: {**summary_row(r), "actions": labels} for c, r in per[n].items()}}
             for n in imitators
         },
     }
@@ -101,8 +104,10 @@ def format_table(results: dict) -> str:
 
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="evaluate")
 def main(cfg: DictConfig) -> None:
+    quiet_console()
     results = evaluate_checkpoints(cfg)
     print(format_table(results))
+    print(f"results: {Path(cfg.paths.output_dir) / 'results.json'}")
 
 
 if __name__ == "__main__":

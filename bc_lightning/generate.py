@@ -9,6 +9,7 @@ import hydra
 from omegaconf import DictConfig
 
 from bc_lightning import conf_dir
+from bc_lightning.console import quiet_console
 
 log = logging.getLogger(__name__)
 
@@ -20,6 +21,7 @@ def generate(cfg: DictConfig) -> dict:
     from bc_lightning.data.generate import ensure_dataset
     from bc_lightning.data.protocol import Protocol
 
+    log.info("run folder: %s", cfg.paths.output_dir)
     player = instantiate(cfg.player)
     protocol = Protocol.from_config(cfg.data.protocol)
     _, info = ensure_dataset(
@@ -46,6 +48,7 @@ def format_summary(info: dict) -> str:
 
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="generate")
 def main(cfg: DictConfig) -> None:
+    quiet_console()
     info = generate(cfg)
     print(format_summary(info))
     log.debug(json.dumps(info))

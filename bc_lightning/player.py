@@ -11,10 +11,12 @@ import hydra
 from omegaconf import DictConfig
 
 from bc_lightning import conf_dir
+from bc_lightning.console import quiet_console
 
 
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="train_player")
 def main(cfg: DictConfig) -> dict:
+    quiet_console()
     from bc_lightning.players.train import train_player
 
     card = train_player(cfg)

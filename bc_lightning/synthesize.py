@@ -18,6 +18,7 @@ import torch
 from omegaconf import DictConfig
 
 from bc_lightning import conf_dir
+from bc_lightning.console import quiet_console
 
 log = logging.getLogger(__name__)
 
@@ -107,6 +108,58 @@ def traversal_figure(frames: np.ndarray, labels: list[str], values: np.ndarray, 
     return fig
 
 
+def synthetic_frames_figure(model, loader, meanings: list[str], path: Path, *, samples: int = 200, top_k: int = 2,
+                            max_encode: int = 2000, seed: int = 0):
+    """A small Fig. 4: latents from N(mu, Sigma) of the loader's latent means, decoded; for each
+    action group the ``top_k`` stacks the predictor rates most likely. Saves a PNG, returns the figure."""
+    zm = latent_means(model, loader, max_encode)
+    rng = np.random.default_rng(seed)
+    z = rng.multivariate_normal(zm.mean(0), np.cov(zm, rowvar=False), size=samples, method="eigh")
+    frames, probs = decode(model, z)
+    pred = probs.argmax(1)
+    rows, titles = [], []
+    for g, ids in action_groups(meanings).items():
+        score = probs[:, ids].sum(1)
+        for i in np.argsort(-score, kind="stable")[:top_k]:
+            rows.append(frames[i])
+            titles.append(f"{g}: p={score[i]:.2f}\n{meanings[pred[i]]}")
+    return stack_grid(np.stack(rows), titles, path, f"synthetic stacks, top {top_k} of {samples} per action group")
+
+
+def with_training_data(cfg: DictConfig) -> DictConfig:
+    """``cfg`` with the data and player of the run the checkpoint came from.
+
+    A checkpoint in ``<run>/checkpoints/`` was trained on the data in ``<run>/.hydra/config.yaml``;
+    the empirical prior must be fitted on that data, not on the paper's default. Data or player
+    overrides on this command line win. Says before anything is generated.
+    """
+    from hydra.core.hydra_config import HydraConfig
+    from omegaconf import OmegaConf
+
+    from bc_lightning.data.generate import dataset_name
+    from bc_lightning.data.protocol import Protocol
+
+    run_cfg = Path(cfg.ckpt).expanduser().resolve().parent.parent / ".hydra" / "config.yaml"
+    try:
+        given = {o.split("=", 1)[0].lstrip("+~").split(".")[0] for o in HydraConfig.get().overrides.task}
+    except ValueError:  # called without Hydra's app
+        given = set()
+    cfg = cfg.copy()
+    if run_cfg.is_file():
+        run = OmegaConf.load(run_cfg)
+        OmegaConf.set_struct(cfg, False)
+        for key in ("data", "player"):
+            if key not in given and key in run:
+                cfg[key] = run[key]
+        if "paths" not in given and "cache_dir" in run.get("paths", {}):
+            cfg.paths.cache_dir = run.paths.cache_dir  # where that run found its dataset
+        log.info("data and player of the training run: %s", run_cfg)
+    else:
+        log.warning("%s is not inside a run folder (no %s): using the configured data (data.protocol.trajectories=%s)",
+                    cfg.ckpt, run_cfg, cfg.data.protocol.trajectories)
+    return cfg
+
+
 def synthesize(cfg: DictConfig) -> dict:
     from hydra.utils import instantiate
     from torch.utils.tensorboard import SummaryWriter
@@ -122,9 +175,11 @@ def synthesize(cfg: DictConfig) -> dict:
         raise ValueError(f"{cfg.ckpt} is a {model.hparams.get('model_name')} imitator; synthetic frames need a "
                          "VAE model (model=combined or model=separate).")
     out = Path(cfg.paths.output_dir)
+    log.info("run folder: %s", out)
     rng = np.random.default_rng(cfg.seed)
     d = model.hparams["latent_dim"]
     if cfg.prior == "empirical":
+        cfg = with_training_data(cfg)
         player = instantiate(cfg.player)
         dm, _ = build_datamodule(cfg, player)
         zm = latent_means(model, dm.train_dataloader(), cfg.max_encode)
@@ -173,6 +228,7 @@ def synthesize(cfg: DictConfig) -> dict:
 
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="synthesize")
 def main(cfg: DictConfig) -> None:
+    quiet_console()
     s = synthesize(cfg)
     print(json.dumps({k: s[k] for k in ("game", "prior", "samples", "encoded")}, indent=1))
     for g, v in s["groups"].items():

@@ -9,13 +9,16 @@ from __future__ import annotations
 
 import json
 import logging
+import shlex
+import sys
 import time
 from pathlib import Path
 
 import hydra
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from bc_lightning import conf_dir
+from bc_lightning.console import quiet_console, remove_empty_run_folder
 from bc_lightning.paper import protocol_deviations
 
 log = logging.getLogger(__name__)
@@ -60,15 +63,35 @@ def build_datamodule(cfg: DictConfig, player):
     return dm, info
 
 
+class ResumeError(ValueError):
+    """``ckpt_path=last`` names a run folder without a checkpoint to resume."""
+
+
 def _resolve_ckpt(ckpt_path: str | None, out_dir: Path) -> str | None:
+    """``ckpt_path=last`` -> ``<run folder>/checkpoints/last.ckpt``; fails if there is none."""
     if ckpt_path != "last":
         return ckpt_path
     last = out_dir / "checkpoints" / "last.ckpt"
-    if last.is_file():
-        log.info("resuming from %s", last)
-        return str(last)
-    log.warning("ckpt_path=last but %s does not exist: starting from scratch", last)
-    return None
+    if not last.is_file():
+        raise ResumeError(
+            f"ckpt_path=last: there is no checkpoint to resume at {last}. Give the folder of the run to "
+            "resume with hydra.run.dir=<run folder> (it holds checkpoints/last.ckpt), or drop ckpt_path "
+            "to start a new run.")
+    log.info("resuming from %s", last)
+    return str(last)
+
+
+def resume_command(out_dir: Path) -> str:
+    """The command line that resumes this run: its own overrides plus ckpt_path=last and its folder."""
+    from hydra.core.hydra_config import HydraConfig
+
+    try:
+        overrides = list(HydraConfig.get().overrides.task)
+    except ValueError:  # train(cfg) called without Hydra's app (tests, notebooks)
+        overrides = []
+    keep = [o for o in overrides if not o.split("=", 1)[0].lstrip("+~") in ("ckpt_path", "hydra.run.dir")]
+    return " ".join(["python -m bc_lightning.train", *map(shlex.quote, keep), "ckpt_path=last",
+                     shlex.quote(f"hydra.run.dir={out_dir}")])
 
 
 def train(cfg: DictConfig) -> dict:
@@ -76,11 +99,14 @@ def train(cfg: DictConfig) -> dict:
     import lightning as L
     from hydra.utils import instantiate
 
+    from bc_lightning.callbacks import ResumeState, TrainingInterrupted
     from bc_lightning.games import check_game
 
     t0 = time.time()
     game = check_game(cfg.game.name)
     out_dir = Path(cfg.paths.output_dir)
+    ckpt_path = _resolve_ckpt(cfg.get("ckpt_path"), out_dir)  # before any expensive work
+    log.info("run folder: %s", out_dir)
     L.seed_everything(cfg.seed, workers=True)
     if cfg.get("torch_threads"):
         import torch
@@ -107,13 +133,23 @@ def train(cfg: DictConfig) -> dict:
         (out_dir / "results.json").write_text(json.dumps(results, indent=2))
         return results
     dm, data_info = build_datamodule(cfg, player)
+    log.info("dataset: %s (%d train / %d val trajectories)", data_info["dataset_dir"], len(dm.train_idx), len(dm.val_idx))
     model = instantiate(cfg.model)
+    # The HParams tab gets the run's own short list at the end (run_hparams), not every model argument.
+    model._log_hyperparams = False
     callbacks = [instantiate(c) for c in (cfg.get("callbacks") or {}).values() if c is not None and "_target_" in c]
     logger = instantiate(cfg.logger) if cfg.get("logger") else False
     # A multi-stage model (the Separate VAE) knows how many epochs it needs in all.
     max_epochs = int(getattr(model, "total_epochs", None) or cfg.trainer.max_epochs)
+    clock = next((c for c in callbacks if isinstance(c, ResumeState)), None)
+    if clock is not None:
+        clock.started_at = t0
     trainer = instantiate(cfg.trainer, callbacks=callbacks, logger=logger, max_epochs=max_epochs)
-    trainer.fit(model, datamodule=dm, ckpt_path=_resolve_ckpt(cfg.get("ckpt_path"), out_dir))
+    try:
+        trainer.fit(model, datamodule=dm, ckpt_path=ckpt_path)
+    except TrainingInterrupted as e:
+        log.warning("%s. Resume with:\n  %s", e, resume_command(out_dir))
+        raise
 
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items() if v.numel() == 1}
     ckpts = [c for c in callbacks if isinstance(c, L.pytorch.callbacks.ModelCheckpoint)]
@@ -130,11 +166,13 @@ def train(cfg: DictConfig) -> dict:
         "val_loss_recon_final": metrics.get("val/loss_recon"),
         "epochs_trained": int(trainer.current_epoch),
         "global_steps": int(trainer.global_step),
-        "wall_time_s": round(time.time() - t0, 1),
+        "wall_time_s": round(clock.wall_time_s if clock is not None else time.time() - t0, 1),
+        "segments": clock.segments if clock is not None else 1,
         "generation": {k: data_info[k] for k in ("generated", "generated_steps", "wall_time_s")},
         "checkpoints": {
             "best": ckpt_cb.best_model_path if ckpt_cb else None,
-            "last": (last_cb.best_model_path if last_cb else None) or (ckpt_cb.last_model_path if ckpt_cb else None),
+            "last": str(out_dir / "checkpoints" / "last.ckpt") if (out_dir / "checkpoints" / "last.ckpt").is_file()
+            else (last_cb.best_model_path if last_cb else None),
         },
         "seed": int(cfg.seed),
         "label": _label(cfg),
@@ -145,9 +183,8 @@ def train(cfg: DictConfig) -> dict:
         results.update(getattr(c, "results", None) or {})
     if trainer.is_global_zero:
         if trainer.logger is not None and hasattr(trainer.logger, "log_hyperparams"):
-            hp = {k: v for k, v in _flat(OmegaConf.to_container(cfg, resolve=True)).items()
-                  if isinstance(v, (int, float, str, bool))}
-            trainer.logger.log_hyperparams(hp, {"hp/val_acc_best": best or 0.0, "hp/val_acc_final": results["val_acc_final"] or 0.0})
+            trainer.logger.log_hyperparams(run_hparams(cfg, results), hparams_metrics(results))
+            _log_eval_text(trainer, results)
         out_dir.mkdir(parents=True, exist_ok=True)
         (out_dir / "results.json").write_text(json.dumps(results, indent=2))
         log.info("wrote %s", out_dir / "results.json")
@@ -161,22 +198,82 @@ def _label(cfg: DictConfig) -> str | None:
     return "; ".join(protocol_deviations(cfg, evaluation=evaluates)) or None
 
 
-def _flat(d: dict, prefix: str = "") -> dict:
-    out = {}
-    for k, v in d.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, dict):
-            out.update(_flat(v, key + "/"))
-        else:
-            out[key] = v
-    return out
+#: The hyperparameters in TensorBoard's HParams tab: what tells two runs apart, nothing else.
+HPARAM_KEYS = ("game", "model", "player", "lr", "l2", "alpha", "latent_dim", "vae_lr", "pred_lr", "vae_l2", "pred_l2",
+               "epochs", "train_trajectories", "precision", "seed", "tags")
+
+
+def run_hparams(cfg: DictConfig, results: dict) -> dict:
+    """The run's hyperparameters for the HParams tab (``l2`` is the paper's lambda, ``alpha`` its alpha).
+
+    Only the model's own learning rates and weights appear (the Separate VAE has two of each).
+    """
+    m = cfg.model
+    hp = {
+        "game": results["game"], "model": results["model"], "player": results["player"]["name"],
+        "epochs": results.get("epochs_trained"), "train_trajectories": results["dataset"]["train_trajectories"],
+        "precision": str(cfg.trainer.get("precision")), "seed": int(cfg.seed),
+        "tags": ",".join(str(t) for t in cfg.get("tags") or []) or "-",
+    }
+    for k in ("lr", "l2", "alpha", "latent_dim", "vae_lr", "pred_lr", "vae_l2", "pred_l2"):
+        if m.get(k) is not None:
+            hp[k] = m[k]
+    return {k: hp[k] for k in HPARAM_KEYS if k in hp}
+
+
+def hparams_metrics(results: dict) -> dict:
+    """The HParams tab's metrics: Algorithm 1 (accuracy and non-repeated accuracy) beside val acc."""
+    out = {"hp/val_acc": results.get("val_acc_final"), "hp/val_acc_best": results.get("val_acc_best")}
+    for c in ("interpolatory", "extrapolatory"):
+        r = results.get(c)
+        if isinstance(r, dict) and "mean" in r:
+            out[f"hp/{c}_acc"] = r["mean"]
+            out[f"hp/{c}_acc_nonrepeated"] = r["nonrepeated_mean"]
+    return {k: float(v) for k, v in out.items() if v is not None}
+
+
+def _log_eval_text(trainer, results: dict) -> None:
+    """Algorithm 1 as a table in TensorBoard's Text tab, so one evaluation is more than a dot."""
+    rows = [(c, results[c]) for c in ("interpolatory", "extrapolatory") if isinstance(results.get(c), dict)
+            and "mean" in results[c]]
+    exp = getattr(trainer.logger, "experiment", None)
+    if not rows or not hasattr(exp, "add_text"):
+        return
+    lines = ["| condition | accuracy % ± 2SE | non-repeated % | episodes | player score |", "|---|---|---|---|---|"]
+    lines += [f"| {c} | {100 * r['mean']:.1f} ± {100 * r['se2']:.1f} | {100 * r['nonrepeated_mean']:.1f} | "
+              f"{r['episodes']} | {r['player_score_mean']:.1f} |" for c, r in rows]
+    exp.add_text("eval/algorithm1", "\n".join(lines), global_step=trainer.global_step)
+
+
+def format_summary(results: dict, out_dir: Path) -> str:
+    """The end-of-run summary: the run's key numbers, Algorithm 1, and where to look next."""
+    keys = ("game", "model", "status", "label", "val_acc_final", "val_acc_best", "epochs_trained", "global_steps",
+            "wall_time_s")
+    summary = {k: results[k] for k in keys if results.get(k) is not None}
+    for c in ("interpolatory", "extrapolatory"):
+        r = results.get(c)
+        if isinstance(r, dict) and "mean" in r:
+            summary[f"algorithm1_{c}"] = (f"{100 * r['mean']:.1f} ± {100 * r['se2']:.1f}% "
+                                          f"(non-repeated {100 * r['nonrepeated_mean']:.1f}%, {r['episodes']} episodes)")
+    lines = [json.dumps(summary, indent=2, ensure_ascii=False), f"results: {out_dir / 'results.json'}"]
+    if (out_dir / "tensorboard").is_dir():
+        lines.append(f"TensorBoard: tensorboard --logdir {shlex.quote(str(out_dir / 'tensorboard'))}")
+    return "\n".join(lines)
 
 
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="train")
 def main(cfg: DictConfig) -> float | None:
-    results = train(cfg)
-    print(json.dumps({k: results.get(k) for k in ("game", "model", "status", "val_acc_final", "val_acc_best",
-                                                  "epochs_trained", "wall_time_s")}, indent=2))
+    quiet_console()
+    from bc_lightning.callbacks import TrainingInterrupted
+
+    try:
+        results = train(cfg)
+    except TrainingInterrupted as e:
+        sys.exit(128 + e.signum)  # the shell's convention: 130 for Ctrl-C, 143 for SIGTERM
+    except Exception:
+        remove_empty_run_folder(cfg.paths.output_dir)  # a failed start leaves no folder that looks like a run
+        raise
+    print(format_summary(results, Path(cfg.paths.output_dir)))
     value = results.get("metrics", {}).get(cfg.get("optimized_metric") or "", None)
     return value
 

@@ -15,5 +15,15 @@ workers: 2                       # emulator processes (0: all in this process); 
 force: false                     # evaluate even when episode seeds overlap the training data's
 
 hydra:
+  help:
+    header: |
+      Usage: python -m bc_lightning.evaluate checkpoints=[a.ckpt,b.ckpt] [game=Breakout] [key=value ...]
+        Algorithm 1 for saved imitators, side by side on the same episodes; writes results.json,
+        eval_per_episode.csv and confusion matrices into the run folder.
+      Examples:
+        python -m bc_lightning.evaluate game=Breakout checkpoints=[outputs/train/Breakout/combined/<date>/checkpoints/last.ckpt]
+        python -m bc_lightning.evaluate checkpoints=[a.ckpt] conditions=[extrapolatory] eval.extrapolatory.episodes=30
+      Options: checkpoints, conditions, eval.<condition>.episodes, n_envs, workers, player, force.
+      (Hydra's full list of config groups and values follows.)
   run:
     dir: outputs/evaluate/${game.name}/${now:%Y-%m-%d_%H-%M-%S}

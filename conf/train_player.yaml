@@ -26,5 +26,14 @@ ppo:
   ent_coef: 0.01
 
 hydra:
+  help:
+    header: |
+      Usage: python -m bc_lightning.player game=<game> [steps=N] [key=value ...]
+        Train a PPO player on this project's environment factory; writes its zip and card. Re-running
+        the same command resumes from the latest checkpoint.
+      Examples:
+        python -m bc_lightning.player game=MsPacman steps=10000000
+        python -m bc_lightning.player game=Breakout evaluate_only=true evaluate_path=bc_lightning/players/embedded/Breakout.zip
+      (Hydra's full list of config groups and values follows.)
   run:
     dir: outputs/player/${game.name}/${now:%Y-%m-%d_%H-%M-%S}

@@ -144,3 +144,28 @@ def test_notebook_executes(nb, quick_run, cache, monkeypatch):  # noqa: F811
     book = nbformat.read(REPO / "notebooks" / nb, as_version=4)
     assert all(not c.get("outputs") for c in book.cells if c.cell_type == "code"), "stored without outputs"
     NotebookClient(book, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(REPO)}}).execute()
+
+
+def test_synthesize_fits_the_prior_on_the_checkpoints_own_training_data(quick_run, cache, tmp_path, monkeypatch):  # noqa: F811
+    """No data overrides: the data and cache come from the run folder the checkpoint sits in."""
+    from omegaconf import OmegaConf
+
+    import bc_lightning.data.generate as gen
+    from bc_lightning.synthesize import synthesize
+
+    run, res = quick_run
+    (run / ".hydra").mkdir(exist_ok=True)
+    OmegaConf.save(_cfg(run, cache, "model=combined"), run / ".hydra" / "config.yaml")  # as Hydra writes it
+    real = gen.ensure_dataset
+
+    def only_the_runs_data(game, player, protocol, cache_root, **kw):
+        assert Path(cache_root) == cache, f"looked for data in {cache_root}, not the run's {cache}"
+        assert protocol.trajectories == 18, "the run's protocol, not the paper's 300 trajectories"
+        return real(game, player, protocol, cache_root, **kw)
+
+    monkeypatch.setattr(gen, "ensure_dataset", only_the_runs_data)
+    with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+        cfg = compose("synthesize", overrides=[f"ckpt={res['checkpoints']['last']}", f"paths.output_dir={tmp_path}",
+                                               "samples=16", "top_k=1", "traversal_steps=2"])
+    s = synthesize(cfg)
+    assert s["encoded"] == res["dataset"]["train_samples"]

@@ -29,7 +29,7 @@ from bc_lightning.models import (
     get_model_class,
     load_imitator,
 )
-from bc_lightning.models.base import ADAM_EPS, CosineToZero, make_recon_grid
+from bc_lightning.models.base import ADAM_EPS, GRID_HEADER_PX, CosineToZero, make_recon_grid
 from bc_lightning.models.blocks import (
     Decoder,
     Encoder,
@@ -360,8 +360,12 @@ def test_bad_n_actions_and_names() -> None:
 
 def test_recon_grid_shape() -> None:
     grid = make_recon_grid(torch.rand(3, 4, 84, 84), torch.rand(3, 4, 84, 84), pad=2)
-    assert grid.shape == (1, 3 * 86 + 2, 8 * 86 + 2)
+    assert grid.shape == (1, GRID_HEADER_PX + 3 * 86 + 2, 8 * 86 + 2)
     assert 0 <= grid.min() and grid.max() <= 1
+    head = grid[0, :GRID_HEADER_PX]
+    half = 4 * 86
+    # The header names both halves: dark text pixels over the inputs and over the reconstructions.
+    assert (head[:, :half] < 0.5).any() and (head[:, half:] < 0.5).any()
 
 
 @pytest.mark.parametrize(("name", "file"), [("combined", "combined.yaml"), ("cnn", "cnn.yaml"), ("separate", "separate.yaml")])

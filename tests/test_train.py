@@ -56,6 +56,8 @@ def test_quick_combined_end_to_end_with_tensorboard(tmp_path, cache):
     for c in ("interpolatory", "extrapolatory"):
         for k in ("mean", "se2", "episodes", "steps", "nonrepeated_mean"):
             assert k in saved[c]
+        assert saved[c]["actions"] == ["NOOP", "FIRE", "RIGHT", "LEFT"], "the confusion matrix's labels"
+        assert len(saved[c]["confusion"]) == 4
     assert saved["interpolatory"]["episodes"] == 6 and saved["extrapolatory"]["episodes"] == 3
     assert Path(saved["checkpoints"]["last"]).is_file() and Path(saved["checkpoints"]["best"]).is_file()
     assert (tmp_path / "eval_per_episode.csv").read_text().count("\n") == 1 + 6 + 3
@@ -71,7 +73,25 @@ def test_quick_combined_end_to_end_with_tensorboard(tmp_path, cache):
     assert "eval/interpolatory/confusion" in tags["images"]
     hp = ea.PluginTagToContent("hparams")
     assert "_hparams_/experiment" in hp and "_hparams_/session_start_info" in hp
-    assert "hp/val_acc_best" in tags["scalars"], "the HParams tab shows the final metrics"
+    from tensorboard.plugins.hparams.plugin_data_pb2 import HParamsPluginData
+
+    # One hparams session, with the hyperparameters that tell runs apart and nothing else.
+    start = HParamsPluginData.FromString(hp["_hparams_/session_start_info"]).session_start_info
+    assert set(start.hparams) == {"game", "model", "player", "lr", "l2", "alpha", "latent_dim", "epochs",
+                                  "train_trajectories", "precision", "seed", "tags"}
+    assert start.hparams["model"].string_value == "combined" and start.hparams["tags"].string_value == "quick"
+    assert start.hparams["train_trajectories"].number_value == 14
+    # Its metrics are Algorithm 1's accuracies beside val acc, with the run's values.
+    exp = HParamsPluginData.FromString(hp["_hparams_/experiment"]).experiment
+    names = {m.name.tag for m in exp.metric_infos}
+    assert names == {"hp/val_acc", "hp/val_acc_best", "hp/interpolatory_acc", "hp/interpolatory_acc_nonrepeated",
+                     "hp/extrapolatory_acc", "hp/extrapolatory_acc_nonrepeated"}
+    for name in names:
+        assert name in tags["scalars"], name
+    assert ea.Scalars("hp/interpolatory_acc")[-1].value == pytest.approx(saved["interpolatory"]["mean"])
+    # One evaluation is also a table in the Text tab, not a single dot.
+    assert "eval/algorithm1/text_summary" in tags["tensors"]
+    assert "synthetic/frames" in tags["images"], "Combined VAE: synthetic frames at the end of training"
 
 
 @pytest.mark.parametrize("model", ["cnn", "separate"])
@@ -94,6 +114,20 @@ def test_pong_cnn_gets_its_own_hyperparameters():
     assert (pong.model.lr, pong.model.l2) == (1e-4, 1e-8)
     assert (brk.model.lr, brk.model.l2) == (1e-3, 1e-4)
     assert (pong_comb.model.lr, pong_comb.model.l2) == (1e-3, 1e-2)
+
+
+def test_quick_and_debug_runs_are_tagged_in_their_folder_names():
+    from omegaconf import OmegaConf
+
+    with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+        runs = {name: compose("train", overrides=o, return_hydra_config=True)
+                for name, o in [("full", []), ("quick", ["experiment=quick"]), ("debug", ["debug=limit"]),
+                                ("fdr", ["debug=fdr"])]}
+    for name, cfg in runs.items():
+        pattern = OmegaConf.to_container(cfg.hydra.run, resolve=False)["dir"]
+        subdir = OmegaConf.to_container(cfg.hydra.sweep, resolve=False)["subdir"]
+        assert pattern.endswith("${run_tag}") and subdir.endswith("${run_tag}")
+        assert cfg.run_tag == {"full": "", "quick": "_quick"}.get(name, "_debug"), name
 
 
 def test_unknown_model_lists_the_three():

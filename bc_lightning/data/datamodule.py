@@ -105,23 +105,46 @@ class StackDataset(Dataset):
 
 
 class BatchIndexSampler(Sampler[list[int]]):
-    """Groups the indices of an inner sampler into batches; forwards ``set_epoch`` for DDP shuffling."""
+    """Groups the indices of an inner sampler into batches; forwards ``set_epoch`` for DDP shuffling.
+
+    :meth:`resume_at` makes the next pass over the given epoch start after the batches already
+    trained, so that a run resumed mid-epoch sees exactly the batches an uninterrupted run would.
+    """
 
     def __init__(self, inner: Sampler[int], batch_size: int, drop_last: bool) -> None:
         self.inner, self.batch_size, self.drop_last = inner, batch_size, drop_last
+        self.epoch = 0
+        self._resume: tuple[int, int] | None = None
 
     def set_epoch(self, epoch: int) -> None:
+        self.epoch = epoch
         if hasattr(self.inner, "set_epoch"):
             self.inner.set_epoch(epoch)
 
+    def resume_at(self, epoch: int, batches_done: int) -> None:
+        """Skip the first ``batches_done`` batches of the next pass if that pass is ``epoch``."""
+        self._resume = (int(epoch), int(batches_done))
+
     def __iter__(self) -> Iterator[list[int]]:
+        # Read when the first batch is asked for, after Lightning's set_epoch: a resume saved at the
+        # end of an epoch names that epoch, and the next pass (the next epoch) skips nothing.
+        skip = 0
+        if self._resume is not None:
+            epoch, done = self._resume
+            self._resume = None
+            skip = done if epoch == self.epoch else 0
+        if skip:
+            log.info("resuming epoch %d at batch %d", self.epoch, skip)
         batch: list[int] = []
+        n = 0
         for i in self.inner:
             batch.append(int(i))
             if len(batch) == self.batch_size:
-                yield batch
+                if n >= skip:
+                    yield batch
+                n += 1
                 batch = []
-        if batch and not self.drop_last:
+        if batch and not self.drop_last and n >= skip:
             yield batch
 
     def __len__(self) -> int:
@@ -144,6 +167,26 @@ class _SeededRandomSampler(Sampler[int]):
 
     def __len__(self) -> int:
         return self.n
+
+
+class ResumableLoader(DataLoader):
+    """A DataLoader whose position in the epoch is saved in checkpoints and restored on resume.
+
+    ``position`` (set by the DataModule) returns ``(epoch, batches trained in it)`` from the
+    trainer's own progress counters, which count trained batches, not batches fetched ahead.
+    Lightning stores :meth:`state_dict` in every checkpoint; the DataModule hands it back
+    through its own ``load_state_dict`` (Lightning's loader restore runs only if the loader is
+    built after the loop state is loaded, which the cosine schedule's step count prevents).
+    """
+
+    position = None  # Callable[[], tuple[int, int]] | None
+
+    def state_dict(self) -> dict:
+        epoch, done = self.position() if self.position is not None else (0, 0)
+        return {"epoch": int(epoch), "batches_done": int(done)}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.sampler.resume_at(state["epoch"], state["batches_done"])
 
 
 class AtariDataModule(L.LightningDataModule):
@@ -185,6 +228,18 @@ class AtariDataModule(L.LightningDataModule):
             reader.records, pool, int(train_trajectories), seed=split_seed)
         self.train_set = StackDataset(reader, self.train_idx)
         self.val_set = StackDataset(reader, self.val_idx)
+        self._resume: dict | None = None
+
+    def state_dict(self) -> dict:
+        """The training loader's position, saved in every checkpoint (see :class:`ResumableLoader`)."""
+        t = getattr(self, "trainer", None)
+        if t is None:
+            return {}
+        return {"train_position": {"epoch": int(t.current_epoch),
+                                   "batches_done": int(t.fit_loop.epoch_loop.batch_progress.current.processed)}}
+
+    def load_state_dict(self, state: dict) -> None:
+        self._resume = state.get("train_position")
 
     def counts(self) -> dict:
         """Trajectories and stacked frames (samples) per split, for results.json and Table III."""
@@ -210,17 +265,27 @@ class AtariDataModule(L.LightningDataModule):
             inner = _SeededRandomSampler(len(ds), self.shuffle_seed)
         else:
             inner = range(len(ds))  # type: ignore[assignment]
-        return DataLoader(
+        sampler = BatchIndexSampler(inner, self.batch_size, drop_last=False)
+        loader = (ResumableLoader if train else DataLoader)(
             ds,
             batch_size=None,
-            sampler=BatchIndexSampler(inner, self.batch_size, drop_last=False),
+            sampler=sampler,
             num_workers=self.num_workers,
             pin_memory=self.pin_memory,
             persistent_workers=self.num_workers > 0,
+            # Its own generator: creating an iterator must not draw from the global RNG, which the
+            # VAEs sample z from, or a resumed run would draw different noise.
+            generator=torch.Generator().manual_seed(self.shuffle_seed),
         )
+        return loader
 
     def train_dataloader(self) -> DataLoader:
-        return self._loader(self.train_set, True)
+        loader = self._loader(self.train_set, True)
+        loader.position = lambda: tuple(self.state_dict()["train_position"].values())
+        if self._resume is not None:
+            loader.load_state_dict(self._resume)
+            self._resume = None
+        return loader
 
     def val_dataloader(self) -> DataLoader:
         return self._loader(self.val_set, False)

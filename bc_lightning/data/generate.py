@@ -24,6 +24,7 @@ from bc_lightning.data.store import (
 from bc_lightning.envs import make_vec_env
 from bc_lightning.games import check_game, n_actions
 from bc_lightning.players.base import Player, check_player_fits
+from bc_lightning.progress import progress
 from bc_lightning.rollout import rollout
 
 log = logging.getLogger(__name__)
@@ -143,15 +144,13 @@ def ensure_dataset(
                 terminal_on_life_loss=protocol.terminal_on_life_loss,
                 max_steps=protocol.max_steps,
             )
-            report_every = max(len(todo) // 10, 1)
+            log.info("generating %d trajectories of %s with %s into %s", len(todo), game, player.name, root)
+            with progress(len(todo), f"generating {game}", "trajectories") as bar:
+                def commit(ep) -> None:
+                    done[ep.spec.index] = write_trajectory(root, ep)
+                    bar.advance(1, steps=len(ep))
 
-            def commit(ep) -> None:
-                done[ep.spec.index] = write_trajectory(root, ep)
-                k = len(done)
-                if k % report_every == 0:
-                    log.info("%d/%d trajectories", k, n)
-
-            generated = rollout(env, player, todo, commit)
+                generated = rollout(env, player, todo, commit)
             env.close()
         records = [done[i] for i in range(n)]
         # Committed trajectories beyond n (from a larger earlier request) stay listed.

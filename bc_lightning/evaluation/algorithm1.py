@@ -24,6 +24,7 @@ from bc_lightning.data.protocol import Protocol
 from bc_lightning.envs import make_vec_env
 from bc_lightning.games import n_actions
 from bc_lightning.players.base import Player, check_player_fits
+from bc_lightning.progress import progress
 from bc_lightning.rollout import Episode, rollout
 
 log = logging.getLogger(__name__)
@@ -112,8 +113,13 @@ def evaluate(
                       terminal_on_life_loss=cond.terminal_on_life_loss, max_steps=cond.max_steps)
     episodes: list[Episode] = []
     t0 = time.time()
-    steps = rollout(env, player, cond.protocol().specs(), episodes.append,
-                    observers={k: imitator_observer(m) for k, m in imitators.items()}, keep_frames=False)
+    with progress(cond.episodes, f"Algorithm 1 {cond.name}", "episodes") as bar:
+        def on_end(ep: Episode) -> None:
+            episodes.append(ep)
+            bar.advance(1, steps=len(ep))
+
+        steps = rollout(env, player, cond.protocol().specs(), on_end,
+                        observers={k: imitator_observer(m) for k, m in imitators.items()}, keep_frames=False)
     wall = time.time() - t0
     env.close()
     episodes.sort(key=lambda e: e.spec.index)

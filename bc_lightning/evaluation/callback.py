@@ -8,6 +8,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import lightning as L
+import torch
 
 from bc_lightning.evaluation.algorithm1 import (
     Condition,
@@ -77,13 +78,16 @@ class Algorithm1Callback(L.Callback):
         seeds = [r["seed"] for r in dm.reader.records] if dm is not None and hasattr(dm, "reader") else []
         self._labels = self._labels or action_labels(self.game)
         out = {}
-        for cond in conds:
-            res = evaluate(self.player, {name: pl_module}, self.game, cond, n_envs=self.n_envs,
-                           workers=self.workers, training_seeds=seeds, force=self.force)[name]
-            log_condition(trainer, f"{prefix}/{cond.name}", res, self._labels, trainer.global_step)
-            log.info("%s %s: %.2f%% +- %.2f (%d episodes, %d steps, %.0f s)", prefix, cond.name, 100 * res["mean"],
-                     100 * res["se2"], res["episodes"], res["steps"], res["wall_time_s"])
-            out[cond.name] = res
+        # Playing draws from the global RNG (the VAEs sample z): fork it, so that training after a
+        # periodic evaluation, and a resumed run, draw the same noise as without it.
+        with torch.random.fork_rng():
+            for cond in conds:
+                res = evaluate(self.player, {name: pl_module}, self.game, cond, n_envs=self.n_envs,
+                               workers=self.workers, training_seeds=seeds, force=self.force)[name]
+                log_condition(trainer, f"{prefix}/{cond.name}", res, self._labels, trainer.global_step)
+                log.info("%s %s: %.2f%% +- %.2f (%d episodes, %d steps, %.0f s)", prefix, cond.name,
+                         100 * res["mean"], 100 * res["se2"], res["episodes"], res["steps"], res["wall_time_s"])
+                out[cond.name] = res
         return out
 
     def on_train_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
@@ -103,5 +107,6 @@ class Algorithm1Callback(L.Callback):
         for cname, r in res.items():
             fig = confusion_figure(r["confusion"], self._labels or [], f"{name} {cname}")
             fig.savefig(out / f"confusion_{cname}.png")
-        self.results = {cname: summary_row(r) for cname, r in res.items()}
+        # The confusion matrix's rows (player) and columns (imitator) follow these action names.
+        self.results = {cname: {**summary_row(r), "actions": self._labels} for cname, r in res.items()}
         self.results["eval_per_episode_csv"] = str(out / "eval_per_episode.csv")

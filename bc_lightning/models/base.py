@@ -60,6 +60,21 @@ def make_adam(params, lr: float) -> torch.optim.Adam:
     return torch.optim.Adam(params, lr=lr, betas=ADAM_BETAS, eps=ADAM_EPS)
 
 
+#: Height in pixels of the grid's header, which names its two halves.
+GRID_HEADER_PX = 14
+
+
+def _header(width: int, labels: list[tuple[int, str]]) -> Tensor:
+    """A white strip (GRID_HEADER_PX, width) float in [0, 1] with black text at the given x offsets."""
+    from PIL import Image, ImageDraw
+
+    img = Image.new("L", (width, GRID_HEADER_PX), 255)
+    draw = ImageDraw.Draw(img)
+    for x, text in labels:
+        draw.text((x, 1), text, fill=0)
+    return torch.tensor(list(img.getdata()), dtype=torch.float32).reshape(GRID_HEADER_PX, width) / 255.0
+
+
 def make_recon_grid(inputs: Tensor, recons: Tensor, pad: int = 2) -> Tensor:
     """Image grid of inputs beside reconstructions, built with plain torch (no torchvision).
 
@@ -69,17 +84,21 @@ def make_recon_grid(inputs: Tensor, recons: Tensor, pad: int = 2) -> Tensor:
         pad: white border in pixels between tiles.
 
     Returns:
-        (1, N * (H + pad) + pad, 8 * (W + pad) + pad) float in [0, 1]: one row per sample, its 4
-        input frames (oldest first) followed by its 4 reconstructed frames.
+        (1, GRID_HEADER_PX + N * (H + pad) + pad, 8 * (W + pad) + pad) float in [0, 1]: a header
+        naming the halves ("input", "reconstruction", frames oldest first), then one row per
+        sample, its 4 input frames followed by its 4 reconstructed frames.
     """
     n, c, h, w = inputs.shape
     tiles = torch.cat([inputs, recons], dim=1).clamp(0, 1)  # (N, 2C, H, W)
-    grid = torch.ones(n * (h + pad) + pad, 2 * c * (w + pad) + pad)
+    width = 2 * c * (w + pad) + pad
+    grid = torch.ones(n * (h + pad) + pad, width)
     for i in range(n):
         for j in range(2 * c):
             top, left = pad + i * (h + pad), pad + j * (w + pad)
             grid[top : top + h, left : left + w] = tiles[i, j]
-    return grid.unsqueeze(0)
+    half = c * (w + pad)
+    head = _header(width, [(pad + 2, "input (t-3 ... t)"), (half + pad + 2, "reconstruction (t-3 ... t)")])
+    return torch.cat([head, grid]).unsqueeze(0)
 
 
 class ImitatorModule(L.LightningModule):

@@ -15,6 +15,19 @@ last_checkpoint:    # the end of every epoch, overwritten: last.ckpt is the fina
   save_top_k: 1
   every_n_epochs: 1
   enable_version_counter: false   # a resumed run overwrites last.ckpt instead of writing last-v1.ckpt
+timed_checkpoint:   # last.ckpt again every checkpoint_every_min minutes within an epoch
+  _target_: bc_lightning.callbacks.TimedCheckpoint
+  dirpath: ${paths.output_dir}/checkpoints
+  filename: last
+  monitor: null
+  save_top_k: 1
+  enable_version_counter: false
+  train_time_interval:
+    _target_: datetime.timedelta
+    minutes: ${checkpoint_every_min}
+resume_state:       # RNG states and wall time in every checkpoint; Ctrl-C/SIGTERM saves last.ckpt and stops
+  _target_: bc_lightning.callbacks.ResumeState
+  dirpath: ${paths.output_dir}/checkpoints
 lr_monitor:
   _target_: lightning.pytorch.callbacks.LearningRateMonitor
   logging_interval: step
@@ -25,6 +38,11 @@ finite_guard:
 stage_checkpoint:   # keeps the Separate VAE's stage-1 checkpoint; a no-op for the other models
   _target_: bc_lightning.models.separate.StageCheckpoint
   dirpath: ${paths.output_dir}/checkpoints
+synthetic_frames:   # a VAE's synthetic frames at the end (a small Fig. 4); nothing for the CNN
+  _target_: bc_lightning.callbacks.SyntheticFrames
+  samples: 200
+  top_k: 2
+  output_dir: ${paths.output_dir}
 algorithm1:
   _target_: bc_lightning.evaluation.callback.Algorithm1Callback
   player: ${player}

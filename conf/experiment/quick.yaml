@@ -21,3 +21,4 @@ callbacks:
     n_envs: 6
   progress_bar: null
 tags: [quick]
+run_tag: _quick   # outputs/train/.../<date>_quick: never mistaken for a full run
