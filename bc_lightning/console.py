@@ -34,6 +34,8 @@ def quiet_console() -> None:
     Warnings that matter stay; only these are silenced: a deprecation inside Lightning's own
     code, and the "checkpoint directory is not empty" note that every resume triggers.
     """
+    import lightning  # noqa: F401  (its import adds the stream handler removed here)
+
     for name in ("lightning", "lightning.pytorch", "lightning.fabric"):
         lg = logging.getLogger(name)
         for h in list(lg.handlers):

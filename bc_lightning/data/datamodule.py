@@ -230,13 +230,17 @@ class AtariDataModule(L.LightningDataModule):
         self.val_set = StackDataset(reader, self.val_idx)
         self._resume: dict | None = None
 
-    def state_dict(self) -> dict:
-        """The training loader's position, saved in every checkpoint (see :class:`ResumableLoader`)."""
+    def _train_position(self) -> tuple[int, int]:
+        """(epoch, batches trained in it), from the trainer's progress counters."""
         t = getattr(self, "trainer", None)
         if t is None:
-            return {}
-        return {"train_position": {"epoch": int(t.current_epoch),
-                                   "batches_done": int(t.fit_loop.epoch_loop.batch_progress.current.processed)}}
+            return 0, 0
+        return int(t.current_epoch), int(t.fit_loop.epoch_loop.batch_progress.current.processed)
+
+    def state_dict(self) -> dict:
+        """The training loader's position, saved in every checkpoint (see :class:`ResumableLoader`)."""
+        epoch, done = self._train_position()
+        return {"train_position": {"epoch": epoch, "batches_done": done}}
 
     def load_state_dict(self, state: dict) -> None:
         self._resume = state.get("train_position")
@@ -281,7 +285,7 @@ class AtariDataModule(L.LightningDataModule):
 
     def train_dataloader(self) -> DataLoader:
         loader = self._loader(self.train_set, True)
-        loader.position = lambda: tuple(self.state_dict()["train_position"].values())
+        loader.position = self._train_position
         if self._resume is not None:
             loader.load_state_dict(self._resume)
             self._resume = None

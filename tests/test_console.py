@@ -1,0 +1,84 @@
+"""Console output: progress lines, one copy of each Lightning message, no noise, no empty run folders."""
+
+from __future__ import annotations
+
+import logging
+import sys
+import warnings
+
+import pytest
+
+
+def test_progress_logs_count_rate_and_eta_a_tenth_at_a_time_without_a_terminal(caplog, monkeypatch):
+    from bc_lightning.progress import progress
+
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: False, raising=False)
+    with caplog.at_level(logging.INFO, logger="bc_lightning.progress"):
+        with progress(50, "generating Breakout", "trajectories") as bar:
+            for _ in range(50):
+                bar.advance(1, steps=100)
+    lines = [r.getMessage() for r in caplog.records]
+    assert len(lines) == 10
+    assert lines[0].startswith("generating Breakout: 5/50 trajectories, ") and "steps/s" in lines[0]
+    assert "ETA" in lines[0] and "elapsed" in lines[0]
+    assert lines[-1].startswith("generating Breakout: 50/50 trajectories") and "ETA" not in lines[-1]
+
+
+def test_quiet_console_prints_lightning_lines_once_and_drops_the_noise(capsys):
+    from bc_lightning.console import quiet_console
+
+    root = logging.getLogger()
+    handler = logging.StreamHandler(sys.stdout)  # stands in for Hydra's console handler
+    root.addHandler(handler)
+    old_level = root.level
+    root.setLevel(logging.INFO)
+    try:
+        quiet_console()
+        log = logging.getLogger("lightning.pytorch.utilities.rank_zero")
+        log.info("GPU available: False, used: False")
+        log.info("TPU available: False, using: 0 TPU cores")
+        log.info("💡 Tip: For seamless cloud logging, try installing [litlogger](https://pypi.org/project/litlogger/)")
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.warn("`isinstance(treespec, LeafSpec)` is deprecated, use ...", DeprecationWarning, stacklevel=1)
+            warnings.warn("a warning that matters", UserWarning, stacklevel=1)
+    finally:
+        root.removeHandler(handler)
+        root.setLevel(old_level)
+    out = capsys.readouterr()
+    assert (out.out + out.err).count("GPU available") == 1
+    assert "TPU" not in out.out + out.err and "litlogger" not in out.out + out.err
+    assert [str(w.message) for w in caught] == ["a warning that matters"]
+
+
+def test_a_failed_start_leaves_no_empty_run_folder(tmp_path):
+    from bc_lightning.console import remove_empty_run_folder
+
+    empty, used = tmp_path / "empty", tmp_path / "used"
+    for d in (empty, used):
+        (d / ".hydra").mkdir(parents=True)
+        (d / "train.log").write_text("error")
+    (used / "checkpoints").mkdir()
+    assert remove_empty_run_folder(empty) and not empty.exists()
+    assert not remove_empty_run_folder(used) and (used / "checkpoints").is_dir()
+
+
+@pytest.mark.parametrize(("command", "config"), [("train", "train"), ("evaluate", "evaluate"), ("generate", "generate"),
+                                               ("synthesize", "synthesize"), ("player", "train_player")])
+def test_help_starts_with_the_commands_own_usage(command, config):
+    from hydra import compose, initialize_config_dir
+
+    from bc_lightning import conf_dir
+
+    with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+        header = compose(config, return_hydra_config=True).hydra.help.header
+    assert header.startswith(f"Usage: python -m bc_lightning.{command}") and "Examples:" in header
+
+
+def test_train_help_prints_the_usage_before_hydras_lists():
+    import subprocess
+
+    p = subprocess.run([sys.executable, "-m", "bc_lightning.train", "--help"], capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 0
+    assert p.stdout.startswith("Usage: python -m bc_lightning.train"), p.stdout[:200]
+    assert p.stdout.index("ckpt_path=last") < p.stdout.index("== Configuration groups ==")
