@@ -270,7 +270,7 @@ def main(cfg: DictConfig) -> float | None:
         results = train(cfg)
     except TrainingInterrupted as e:
         sys.exit(128 + e.signum)  # the shell's convention: 130 for Ctrl-C, 143 for SIGTERM
-    except Exception:
+    except BaseException:  # an error, or Ctrl-C before training began
         remove_empty_run_folder(cfg.paths.output_dir)  # a failed start leaves no folder that looks like a run
         raise
     print(format_summary(results, Path(cfg.paths.output_dir)))

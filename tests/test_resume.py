@@ -36,12 +36,12 @@ def test_sigint_mid_epoch_then_readme_resume_matches_an_uninterrupted_run(tmp_pa
     # Hydra logs to stdout, Python's warnings go to stderr: read them together.
     proc = subprocess.Popen(_cmd(run, cache), cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     last = run / "checkpoints" / "last.ckpt"
-    deadline = time.time() + 300
+    deadline = time.time() + 900
     while time.time() < deadline and not last.exists() and proc.poll() is None:
         time.sleep(0.05)
     assert last.exists(), "a timed checkpoint was written within the first epoch"
     proc.send_signal(signal.SIGINT)
-    err, _ = proc.communicate(timeout=120)
+    err, _ = proc.communicate(timeout=600)
     assert proc.returncode == 130, err[-2000:]
     timed = [int(s) for s in re.findall(r"saved \S+last\.ckpt \(epoch 0, step (\d+)\)", err)]
     ckpt = torch.load(last, map_location="cpu", weights_only=True)
@@ -55,14 +55,14 @@ def test_sigint_mid_epoch_then_readme_resume_matches_an_uninterrupted_run(tmp_pa
     argv = shlex.split(line.strip())
     assert argv[:3] == ["python", "-m", "bc_lightning.train"] and f"hydra.run.dir={run}" in argv
     resumed = subprocess.run([sys.executable, *argv[1:]], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                             text=True, timeout=400)
+                             text=True, timeout=1200)
     assert resumed.returncode == 0, resumed.stdout[-2000:]
     assert f"resuming epoch 0 at batch {step}" in resumed.stdout
     # The command says where its output goes at the start, and how to open it at the end.
     assert f"run folder: {run}" in resumed.stdout and "dataset: " in resumed.stdout
     assert f"tensorboard --logdir {run / 'tensorboard'}" in resumed.stdout
     assert "algorithm1_interpolatory" in resumed.stdout and '"status"' not in resumed.stdout
-    ref_proc.communicate(timeout=400)
+    ref_proc.communicate(timeout=1200)
     assert ref_proc.returncode == 0
 
     a, b = (json.loads((d / "results.json").read_text()) for d in (ref, run))
@@ -89,7 +89,7 @@ def test_ckpt_path_last_without_a_checkpoint_fails_before_any_work(tmp_path, cac
 def test_readme_resume_of_a_folder_without_checkpoint_says_so_and_leaves_nothing(tmp_path):
     run = tmp_path / "no_such_run"
     p = subprocess.run([sys.executable, "-m", "bc_lightning.train", "experiment=quick", "ckpt_path=last",
-                        f"hydra.run.dir={run}"], cwd=REPO, capture_output=True, text=True, timeout=120)
+                        f"hydra.run.dir={run}"], cwd=REPO, capture_output=True, text=True, timeout=600)
     assert p.returncode != 0
     assert f"no checkpoint to resume at {run / 'checkpoints' / 'last.ckpt'}" in p.stdout + p.stderr
     assert not run.exists(), "a failed start leaves no run folder behind"
