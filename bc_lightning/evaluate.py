@@ -15,6 +15,7 @@ from omegaconf import DictConfig
 
 from bc_lightning import conf_dir
 from bc_lightning.config_checks import check_evaluate, cli_errors, run_cli
+from bc_lightning.console import quiet_console
 from bc_lightning.paper import protocol_deviations
 
 log = logging.getLogger(__name__)
@@ -30,6 +31,7 @@ def training_seeds(cfg: DictConfig, player) -> set[int]:
     seeds = {s.seed for s in protocol.specs(max(protocol.trajectories, 2000))}
     manifest = Path(cfg.data.cache_root).expanduser() / dataset_name(cfg.game.name, player, protocol) / "manifest.json"
     if manifest.is_file():
+        log.info("dataset (its episode seeds are kept out of the evaluation): %s", manifest.parent)
         seeds |= {r["seed"] for r in json.loads(manifest.read_text())["trajectories"]}
     return seeds
 
@@ -51,6 +53,7 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
     from bc_lightning.players import player_record
 
     game = check_game(cfg.game.name)
+    log.info("run folder: %s", cfg.paths.output_dir)
     imitators, paths, prov = {}, {}, {}
     for p in cfg.checkpoints:  # every checkpoint is checked before the first episode is played
         m = load_imitator(p, game=game, n_actions=n_actions(game))
@@ -83,7 +86,7 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
                                                conditions={c: cfg.eval[c] for c in cfg.conditions})) or None,
         "imitators": {
             n: {"model": str(imitators[n].hparams.get("model_name")), "checkpoint": paths[n], **prov[n],
-                **{c: summary_row(r) for c, r in per[n].items()}}
+                **{c: {**summary_row(r), "actions": labels} for c, r in per[n].items()}}
             for n in imitators
         },
     }
@@ -107,9 +110,11 @@ def format_table(results: dict) -> str:
 
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="evaluate")
 def main(cfg: DictConfig) -> None:
+    quiet_console()
     with cli_errors():
         results = evaluate_checkpoints(cfg)
     print(format_table(results))
+    print(f"results: {Path(cfg.paths.output_dir) / 'results.json'}")
 
 
 if __name__ == "__main__":

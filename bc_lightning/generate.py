@@ -10,6 +10,7 @@ from omegaconf import DictConfig
 
 from bc_lightning import conf_dir
 from bc_lightning.config_checks import check_generate, cli_errors, run_cli
+from bc_lightning.console import quiet_console
 
 log = logging.getLogger(__name__)
 
@@ -22,6 +23,7 @@ def generate(cfg: DictConfig) -> dict:
     from bc_lightning.data.generate import ensure_dataset
     from bc_lightning.data.protocol import Protocol
 
+    log.info("run folder: %s", cfg.paths.output_dir)
     player = instantiate(cfg.player)
     protocol = Protocol.from_config(cfg.data.protocol)
     _, info = ensure_dataset(
@@ -48,6 +50,7 @@ def format_summary(info: dict) -> str:
 
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="generate")
 def main(cfg: DictConfig) -> None:
+    quiet_console()
     with cli_errors():
         info = generate(cfg)
     print(format_summary(info))

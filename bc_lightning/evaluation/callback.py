@@ -103,5 +103,6 @@ class Algorithm1Callback(L.Callback):
         for cname, r in res.items():
             fig = confusion_figure(r["confusion"], self._labels or [], f"{name} {cname}")
             fig.savefig(out / f"confusion_{cname}.png")
-        self.results = {cname: summary_row(r) for cname, r in res.items()}
+        # The confusion matrix's rows (player) and columns (imitator) follow these action names.
+        self.results = {cname: {**summary_row(r), "actions": self._labels} for cname, r in res.items()}
         self.results["eval_per_episode_csv"] = str(out / "eval_per_episode.csv")

@@ -9,3 +9,5 @@ logger: null
 callbacks:
   lr_monitor: null
   algorithm1: null
+tags: [debug]
+run_tag: _debug

@@ -6,3 +6,5 @@ epochs: 1
 trainer:
   limit_train_batches: 10
   limit_val_batches: 5
+tags: [debug]
+run_tag: _debug
