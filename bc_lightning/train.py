@@ -71,6 +71,20 @@ def _resolve_ckpt(ckpt_path: str | None, out_dir: Path) -> str | None:
     return None
 
 
+def fit(cfg: DictConfig, dm, out_dir: Path):
+    """Build ``cfg.model``, its callbacks, logger and Trainer, and fit on ``dm``; returns (trainer, model, callbacks)."""
+    from hydra.utils import instantiate
+
+    model = instantiate(cfg.model)
+    callbacks = [instantiate(c) for c in (cfg.get("callbacks") or {}).values() if c is not None and "_target_" in c]
+    logger = instantiate(cfg.logger) if cfg.get("logger") else False
+    # A multi-stage model (the Separate VAE) knows how many epochs it needs in all.
+    max_epochs = int(getattr(model, "total_epochs", None) or cfg.trainer.max_epochs)
+    trainer = instantiate(cfg.trainer, callbacks=callbacks, logger=logger, max_epochs=max_epochs)
+    trainer.fit(model, datamodule=dm, ckpt_path=_resolve_ckpt(cfg.get("ckpt_path"), out_dir))
+    return trainer, model, callbacks
+
+
 def train(cfg: DictConfig) -> dict:
     """Run the whole pipeline for one (game, model) and return the metrics dict."""
     import lightning as L
@@ -107,13 +121,7 @@ def train(cfg: DictConfig) -> dict:
         (out_dir / "results.json").write_text(json.dumps(results, indent=2))
         return results
     dm, data_info = build_datamodule(cfg, player)
-    model = instantiate(cfg.model)
-    callbacks = [instantiate(c) for c in (cfg.get("callbacks") or {}).values() if c is not None and "_target_" in c]
-    logger = instantiate(cfg.logger) if cfg.get("logger") else False
-    # A multi-stage model (the Separate VAE) knows how many epochs it needs in all.
-    max_epochs = int(getattr(model, "total_epochs", None) or cfg.trainer.max_epochs)
-    trainer = instantiate(cfg.trainer, callbacks=callbacks, logger=logger, max_epochs=max_epochs)
-    trainer.fit(model, datamodule=dm, ckpt_path=_resolve_ckpt(cfg.get("ckpt_path"), out_dir))
+    trainer, model, callbacks = fit(cfg, dm, out_dir)
 
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items() if v.numel() == 1}
     ckpts = [c for c in callbacks if isinstance(c, L.pytorch.callbacks.ModelCheckpoint)]

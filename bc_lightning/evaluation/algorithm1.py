@@ -92,13 +92,23 @@ def evaluate(
     workers: int = 0,
     training_seeds: Iterable[int] = (),
     force: bool = False,
+    driver: str = "player",
+    full_games: int = 10,
 ) -> dict[str, dict]:
     """Run one condition for all imitators on the same episodes. Returns, per imitator name:
 
     ``mean``, ``se2``, ``episodes``, ``steps``, ``nonrepeated_mean``, ``player_score_mean``,
     ``wall_time_s``, ``per_episode`` (list of dicts) and ``confusion`` (n_actions x n_actions
     counts, rows = player's selected action, columns = imitator's).
+
+    ``driver="imitator"`` (``eval.driver``): each imitator plays instead, see
+    :func:`evaluate_imitator_driven`.
     """
+    if driver not in ("player", "imitator"):
+        raise ValueError(f"eval.driver must be 'player' or 'imitator', got {driver!r}")
+    if driver == "imitator":
+        return evaluate_imitator_driven(player, imitators, game, cond, n_envs=n_envs, workers=workers,
+                                        training_seeds=training_seeds, force=force, full_games=full_games)
     na = n_actions(game)
     check_player_fits(player, game, na)
     for name, m in imitators.items():
@@ -150,6 +160,64 @@ def evaluate(
     return out
 
 
+def evaluate_imitator_driven(
+    player: Player,
+    imitators: Mapping[str, torch.nn.Module],
+    game: str,
+    cond: Condition,
+    *,
+    n_envs: int = 16,
+    workers: int = 0,
+    training_seeds: Iterable[int] = (),
+    force: bool = False,
+    full_games: int = 10,
+) -> dict[str, dict]:
+    """Algorithm 1 with the imitator at the controls (``eval.driver=imitator``).
+
+    Each imitator plays the condition's episodes (same seeds and sticky draws as the player's,
+    sticky actions on the imitator's choice) while the player acts on the very same
+    observations without driving, so agreement is measured on the clone's own state
+    distribution. Agreement is symmetric: this is :func:`evaluate` with the roles swapped, the
+    confusion matrix transposed back (rows: the player's action). Returns :func:`evaluate`'s
+    fields, with ``player_score_mean`` the player's own first-life score on the same seeds, plus
+    ``driver`` and ``clone_score``: the clone's and the player's mean raw score to the first life
+    loss (this condition's episodes) and over ``full_games`` full games (all lives, FIRE on each
+    new life, no sticky actions and no random start, as on the player cards; seeds from the
+    condition's seed).
+    """
+    from bc_lightning.players.score import score_player
+
+    if "player" in imitators:
+        raise ValueError("an imitator may not be named 'player' when the imitator drives: rename it")
+    own = evaluate(player, {"player": PlayerAsImitator(player)}, game, cond, n_envs=n_envs, workers=workers,
+                   training_seeds=training_seeds, force=force)["player"]
+    scores = (lambda p: score_player(p, game, episodes=full_games, seed=cond.seed, max_steps=cond.max_steps)
+              if full_games else np.array([np.nan]))
+    player_full = scores(player)
+    out = {}
+    for name, m in imitators.items():
+        clone = ImitatorAsPlayer(m, name=name)
+        res = evaluate(clone, {"player": PlayerAsImitator(player)}, game, cond, n_envs=n_envs, workers=workers,
+                       training_seeds=training_seeds, force=force)["player"]
+        clone_full = scores(clone)
+        res["confusion"] = np.asarray(res["confusion"]).T.tolist()
+        res["clone_score"] = {
+            "first_life_mean": res["player_score_mean"],
+            "player_first_life_mean": own["player_score_mean"],
+            "full_game_mean": float(np.mean(clone_full)),
+            "full_game_std": float(np.std(clone_full)),
+            "player_full_game_mean": float(np.mean(player_full)),
+            "player_full_game_std": float(np.std(player_full)),
+            "full_games": int(full_games),
+        }
+        res["driver"] = "imitator"
+        res["player_score_mean"] = own["player_score_mean"]
+        for r, o in zip(res["per_episode"], own["per_episode"], strict=True):
+            r["clone_score"], r["player_score"] = r["player_score"], o["player_score"]
+        out[name] = res
+    return out
+
+
 def write_per_episode_csv(path: Path, results: Mapping[str, dict]) -> None:
     """One row per (imitator, episode) for every condition in ``results[name][condition]``."""
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -192,6 +260,20 @@ def confusion_figure(conf: np.ndarray, labels: list[str], title: str):
 def summary_row(res: dict) -> dict:
     """The fields that results.json keeps per condition (per-episode rows go to the CSV)."""
     return {k: v for k, v in res.items() if k != "per_episode"}
+
+
+class ImitatorAsPlayer:
+    """An imitator (anything with ``predict_actions``) at the controls, behind the Player interface."""
+
+    def __init__(self, model, name: str = "imitator") -> None:
+        self.model = model
+        self.name = name
+        self.identity = f"imitator-{name}"
+        self.n_actions = int(getattr(model, "n_actions", None) or model.hparams["n_actions"])
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """uint8 (N, 4, 84, 84) -> int64 (N,)."""
+        return self.model.predict_actions(torch.from_numpy(np.ascontiguousarray(obs))).cpu().numpy().astype(np.int64)
 
 
 class PlayerAsImitator:

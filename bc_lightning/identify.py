@@ -1,0 +1,51 @@
+"""``python -m bc_lightning.identify game=Breakout players=[embedded,random,file:a.zip]``: who is playing?
+
+Trains one clone per player, identifies held-out trajectories by the clones' likelihoods (against
+the number of steps observed), and measures cross-imitation; see
+:mod:`bc_lightning.identification.pipeline`. Writes ``identify.json``, ``identify.md``,
+``accuracy.csv`` and the PNGs into the run folder.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import sys
+
+import hydra
+from omegaconf import DictConfig
+
+from bc_lightning import conf_dir
+
+log = logging.getLogger(__name__)
+
+
+def identify(cfg: DictConfig) -> dict:
+    from bc_lightning.identification.pipeline import run_identification
+
+    return run_identification(cfg)
+
+
+@hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="identify")
+def main(cfg: DictConfig) -> None:
+    from bc_lightning.evaluation.algorithm1 import SeedOverlapError
+    from bc_lightning.identification.roster import RosterError
+    from bc_lightning.players import PlayerLoadError
+
+    try:
+        res = identify(cfg)
+    except Exception as e:  # noqa: BLE001 - expected user errors get one line and exit 2
+        cause = e if isinstance(e, (RosterError, PlayerLoadError, SeedOverlapError)) else e.__cause__
+        if not isinstance(cause, (RosterError, PlayerLoadError, SeedOverlapError)) or os.environ.get("HYDRA_FULL_ERROR") == "1":
+            raise
+        print(f"error: {cause}", file=sys.stderr)
+        sys.exit(2)
+    acc = res["accuracy"]
+    print(f"{res['game']}, K = {res['K']} ({', '.join(p['name'] for p in res['players'])}), "
+          f"{res['heldout']['trajectories']} held-out trajectories; chance {100 * res['chance']:.1f}%")
+    for m in ("clone_selected", "clone_taken", "unigram_selected"):
+        print(f"  {m:>17}: " + "  ".join(f"{n}:{100 * acc[m][str(n)]:.0f}%" for n in res["lengths"]))
+
+
+if __name__ == "__main__":
+    main()

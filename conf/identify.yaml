@@ -1,0 +1,49 @@
+# python -m bc_lightning.identify game=Breakout players=[embedded,random,file:/path/a.zip]
+# Each player gets the training app's dataset and clone (model=cnn by default, model=combined as
+# an option); held-out trajectories are scored under every clone; player j drives for every clone.
+defaults:
+  - paths: default
+  - game: Breakout
+  - model: cnn
+  - data: paper
+  - trainer: default
+  - callbacks: default
+  - logger: tensorboard
+  - eval@eval.interpolatory: interpolatory      # the cross-imitation episodes
+  - eval@eval.heldout: interpolatory            # the held-out trajectories to identify
+  - identify: default
+  - model@identify.pooled_model: combined       # the latent space coloured by player (identify.pooled_vae=true)
+  - _self_
+  - experiment: null
+  - debug: null
+
+# The players to tell apart: embedded, hub, random, random:<seed>, file:<zip>, or {_target_: ..., name: ...}
+players: [embedded, random]
+player: null            # set for each clone from its entry in players
+seed: 0                 # clone k trains with seed + k
+epochs: 20
+ckpt_path: null
+torch_threads: null
+skip_missing_player: false
+tags: [identify]
+
+callbacks:
+  algorithm1: null      # cross-imitation replaces the per-clone evaluation
+
+eval:
+  driver: player
+  heldout:
+    name: heldout
+    episodes: 60        # per player; player k's seeds derive from seed + k
+    seed: 3000003
+  interpolatory:
+    episodes: 30        # per driver, all clones on the same episodes (the paper's Table III uses 300)
+
+hydra:
+  run:
+    dir: outputs/identify/${game.name}/${hydra:runtime.choices.model}/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: multirun/identify/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra:job.num}
+  job:
+    chdir: false
