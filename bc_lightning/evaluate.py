@@ -67,7 +67,8 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
     for cname in cfg.conditions:
         cond = Condition.from_config(cfg.eval[cname])
         res = evaluate(player, imitators, game, cond, n_envs=cfg.n_envs, workers=cfg.workers,
-                       training_seeds=seeds, force=cfg.force)
+                       training_seeds=seeds, force=cfg.force, driver=cfg.eval.get("driver", "player"),
+                       full_games=int(cfg.eval.get("full_games", 10)))
         for n, r in res.items():
             per[n][cname] = r
             confusion_figure(r["confusion"], labels, f"{n} {cname}").savefig(out_dir / f"confusion_{n}_{cname}.png")
@@ -96,6 +97,15 @@ def format_table(results: dict) -> str:
         eps = " / ".join(str(v[c]["episodes"]) for c in conds)
         score = " / ".join(f"{v[c]['player_score_mean']:.1f}" for c in conds)
         lines.append(f"| {n} | " + " | ".join(cells) + f" | {nr} | {eps} | {score} |")
+    clones = [(n, c, v[c]["clone_score"]) for n, v in results["imitators"].items() for c in conds if "clone_score" in v[c]]
+    if clones:
+        lines += ["", "The clone at the controls (eval.driver=imitator), mean raw score, clone vs player on the same seeds:", "",
+                  "| imitator | condition | clone, first life | player, first life | clone, full game | player, full game |",
+                  "|---|---|---|---|---|---|"]
+        for n, c, s in clones:
+            lines.append(f"| {n} | {c} | {s['first_life_mean']:.2f} | {s['player_first_life_mean']:.2f} | "
+                         f"{s['full_game_mean']:.1f} ± {s['full_game_std']:.1f} | "
+                         f"{s['player_full_game_mean']:.1f} ± {s['player_full_game_std']:.1f} |")
     return "\n".join(lines)
 
 

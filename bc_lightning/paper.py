@@ -80,6 +80,8 @@ def protocol_deviations(cfg, *, training: bool = True, evaluation: bool = True) 
     if training and cfg.get("epochs") is not None and cfg.get("epochs") != PROTOCOL["epochs"]:
         out.append(f"epochs {cfg.get('epochs')} (paper {PROTOCOL['epochs']})")
     if evaluation:
+        if ((cfg.get("eval") or {}).get("driver") or "player") != "player":
+            out.append("the imitator drives, the player observes (eval.driver=imitator)")
         for c, paper in PROTOCOL["eval"].items():
             out += _protocol_differences(f"{c} ", (cfg.get("eval") or {}).get(c) or {}, paper | shared, "episode")
     return out

@@ -36,6 +36,16 @@ def collect(root: Path) -> list[dict]:
             row = {"game": r.get("game"), "model": model, "source": str(p.parent),
                    "player": (r.get("player") or {}).get("name"), "label": r.get("label", "")}
             for c in ("interpolatory", "extrapolatory"):
+                if isinstance(v.get(c), dict) and isinstance(v[c].get("clone_score"), dict):
+                    # The clone drove: its scores go beside the player's; its agreement, measured on
+                    # the clone's own states, never replaces Algorithm 1's.
+                    s = v[c]["clone_score"]
+                    row[f"{c}_clone_first_life"] = s["first_life_mean"]
+                    row[f"{c}_player_first_life"] = s["player_first_life_mean"]
+                    row["clone_full_game"] = s["full_game_mean"]
+                    row["player_full_game"] = s["player_full_game_mean"]
+                    row[f"{c}_imitator_driven_mean"] = 100 * v[c]["mean"]
+                    continue
                 if isinstance(v.get(c), dict):
                     row[f"{c}_mean"] = 100 * v[c]["mean"]
                     row[f"{c}_se2"] = 100 * v[c]["se2"]
@@ -49,8 +59,12 @@ def collect(root: Path) -> list[dict]:
                 row["val_acc_best"] = 100 * v["val_acc_best"]
             key = (row["game"], model)
             prev = rows.get(key, {})
-            # Training and evaluation each name their own departures from the paper; keep both.
-            parts = [x for lab in (prev.get("label"), row["label"]) if lab for x in lab.split("; ")]
+            # Training and evaluation each name their own departures from the paper; keep both
+            # (except the clone-driven evaluation's, which adds scores, not the row's accuracies).
+            own = [x for x in (row["label"] or "").split("; ") if x and "eval.driver=imitator" not in x]
+            if any("clone_first_life" in k for k in row):
+                own = [x for x in own if x in (prev.get("label") or "").split("; ")]
+            parts = [x for lab in (prev.get("label"),) if lab for x in lab.split("; ")] + own
             row["label"] = "; ".join(dict.fromkeys(parts))
             rows[key] = {**prev, **{k: x for k, x in row.items() if x is not None}}
     return sorted(rows.values(), key=lambda r: (r["game"], list(MODELS).index(r["model"]) if r["model"] in MODELS else 9))
@@ -60,9 +74,20 @@ def _cell(row: dict, c: str) -> str:
     return f"{row[c + '_mean']:.1f} ± {row[c + '_se2']:.1f}" if c + "_mean" in row else "—"
 
 
+def _clone_cell(row: dict) -> str:
+    """The clone's own score beside the player's: first life (interpolatory episodes) / full game."""
+    if "interpolatory_clone_first_life" not in row and "clone_full_game" not in row:
+        return "—"
+    fl = (f"{row['interpolatory_clone_first_life']:.1f} vs {row['interpolatory_player_first_life']:.1f}"
+          if "interpolatory_clone_first_life" in row else "—")
+    return f"{fl} / {row['clone_full_game']:.1f} vs {row['player_full_game']:.1f}"
+
+
 def markdown(rows: list[dict]) -> str:
-    out = ["| Game | Model | Interp. ours | Interp. paper | Extrap. ours | Extrap. paper | Train/val stacks (ours) | Train/val stacks (paper) | Player |",
-           "|---|---|---|---|---|---|---|---|---|"]
+    clone = any("clone_full_game" in r for r in rows)
+    head = "| Game | Model | Interp. ours | Interp. paper | Extrap. ours | Extrap. paper | Train/val stacks (ours) | Train/val stacks (paper) | Player |"
+    out = [head + (" Clone score vs player (first life / full game) |" if clone else ""),
+           "|---|---|---|---|---|---|---|---|---|" + ("---|" if clone else "")]
     skipped = sorted({r["game"] for r in rows if "skipped" in r and "interpolatory_mean" not in r})
     for r in rows:
         if r["game"] in skipped:
@@ -74,6 +99,7 @@ def markdown(rows: list[dict]) -> str:
             f"| {r['game']} | {r['model']} | {_cell(r, 'interpolatory')} | {paper[0] if paper else '—'} | "
             f"{_cell(r, 'extrapolatory')} | {paper[1] if paper else '—'} | {ours_n} | "
             f"{f'{t1[0]:,} / {t1[1]:,}' if t1 else '—'} | {r.get('player', '')}{' (reduced: ' + r['label'] + ')' if r.get('label') else ''} |"
+            + (f" {_clone_cell(r)} |" if clone else "")
         )
     if skipped:
         out += ["", f"Not run, no player available (nothing was substituted): {', '.join(skipped)}."]

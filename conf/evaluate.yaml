@@ -13,6 +13,9 @@ conditions: [interpolatory, extrapolatory]
 n_envs: 16
 workers: 2                       # emulator processes (0: all in this process); same results either way
 force: false                     # evaluate even when episode seeds overlap the training data's
+eval:
+  driver: player                 # imitator: each clone plays and the player observes; adds clone_score
+  full_games: 10                 # with driver=imitator: full games (all lives) for the clone's and the player's score
 
 hydra:
   run:

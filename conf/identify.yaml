@@ -31,7 +31,8 @@ callbacks:
   algorithm1: null      # cross-imitation replaces the per-clone evaluation
 
 eval:
-  driver: player
+  driver: player        # not used by identify itself (cross-imitation: the player drives)
+  full_games: 10
   heldout:
     name: heldout
     episodes: 60        # per player; player k's seeds derive from seed + k

@@ -25,6 +25,9 @@ tags: []
 optimized_metric: val/acc    # what a sweep optimizes (the run's return value)
 optimized_mode: max
 skip_missing_player: false   # true: a game without a player is skipped and listed, not substituted
+eval:
+  driver: player       # imitator: the clone plays, the player observes; adds clone_score to results.json
+  full_games: 10       # with driver=imitator: full games for the clone's and the player's full-game score
 
 hydra:
   run:

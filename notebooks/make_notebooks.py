@@ -1,4 +1,4 @@
-"""Writes the three notebooks (without outputs) from the cell sources below.
+"""Writes the notebooks (without outputs) from the cell sources below.
 
     python notebooks/make_notebooks.py
 
@@ -124,6 +124,80 @@ if fig3.is_file():
     plt.xlabel("training trajectories"); plt.ylabel("validation accuracy (%)"); plt.title("Fig. 3 (paper: +4 points from 240 to 900)"); plt.legend(); plt.show()
 else:
     print("no", fig3)'''),
+    ],
+    "04_players.ipynb": [
+        ("md", "# 04 · Who is playing?\n\nPlayers compared by their action distributions, the cross-imitation matrix "
+               "(a behavioural distance: clone k's Algorithm-1 accuracy when player j drives), identification against "
+               "the number of steps observed, and the latent space of a Combined VAE trained on all players' data pooled, "
+               "coloured by player. Set `BC_IDENTIFY` to an identify run folder (made by `python -m bc_lightning.identify "
+               "game=Breakout players=[...] identify.pooled_vae=true`); by default the newest under `outputs/identify/`, "
+               "else `results/identify_breakout/`."),
+        ("code", SETUP),
+        ("code", '''from IPython.display import Markdown, display
+found = sorted(glob.glob(str(REPO / "outputs" / "identify" / "**" / "identify.json"), recursive=True), key=os.path.getmtime)
+run = Path(os.environ.get("BC_IDENTIFY") or (Path(found[-1]).parent if found else REPO / "results" / "identify_breakout"))
+res = json.loads((run / "identify.json").read_text())
+names = [p["name"] for p in res["players"]]
+display(Markdown((run / "identify.md").read_text()))'''),
+        ("code", '''from bc_lightning.evaluation.callback import action_labels
+labels = action_labels(res["game"])
+freq = np.array([p["action_freq"] for p in res["players"]])
+x = np.arange(len(labels)); w = 0.8 / len(names)
+fig, ax = plt.subplots(figsize=(7, 3.2))
+for k, n in enumerate(names):
+    ax.bar(x + k * w - 0.4 + w / 2, freq[k], w, label=n)
+ax.set_xticks(x, labels); ax.set_ylabel("share of selected actions"); ax.set_title("action distributions (training data)")
+ax.legend(fontsize=7); plt.show()
+# Total-variation distance between the players' action distributions: what the unigram baseline can see.
+tv = 0.5 * np.abs(freq[:, None] - freq[None]).sum(-1)
+print("total-variation distance between action distributions:"); print(np.round(tv, 3))'''),
+        ("code", '''cross = res.get("cross_imitation") and res["cross_imitation"]["matrix"]
+if cross:
+    m = 100 * np.array(cross)
+    fig, ax = plt.subplots(figsize=(1.5 + 0.8 * len(names), 1.2 + 0.7 * len(names)))
+    im = ax.imshow(m, vmin=0, vmax=100, cmap="viridis"); plt.colorbar(im, ax=ax)
+    ax.set_xticks(range(len(names)), names, rotation=45, ha="right"); ax.set_yticks(range(len(names)), names)
+    for i in range(len(names)):
+        for j in range(len(names)):
+            ax.text(j, i, f"{m[i, j]:.0f}", ha="center", va="center", color="k" if m[i, j] > 60 else "w", fontsize=8)
+    ax.set_xlabel("clone k"); ax.set_ylabel("driver: player j"); ax.set_title("cross-imitation accuracy (%)"); plt.show()
+    d = 100 - (m + m.T) / 2
+    print("symmetrised behavioural distance 100 - (A + A^T)/2:"); print(np.round(d, 1))
+else:
+    print("this run has no cross-imitation matrix (identify.cross_imitation=false)")'''),
+        ("code", '''L = res["lengths"]
+fig, ax = plt.subplots(figsize=(6.5, 3.8))
+for mth, desc in res["methods"].items():
+    ax.plot(range(len(L)), [100 * res["accuracy"][mth][str(n)] for n in L], "o-", label=desc)
+ax.axhline(100 * res["chance"], ls="--", color="k", label="chance")
+ax.set_xticks(range(len(L)), [str(n) for n in L]); ax.set_xlabel("steps observed"); ax.set_ylabel("accuracy (%)")
+ax.set_ylim(0, 102); ax.legend(fontsize=7); ax.set_title("identification against length"); plt.show()
+conf = np.array(res["confusion_full"]["clone_selected"]); conf = conf / np.maximum(conf.sum(1, keepdims=True), 1e-12)
+print("confusion at the full trajectory (rows: true player):"); print(np.round(conf, 2))'''),
+        ("code", '''import torch
+from bc_lightning.data.store import DatasetReader
+from bc_lightning.data.datamodule import StackDataset
+from bc_lightning.models import load_imitator
+pooled = res.get("pooled_vae")
+if pooled and Path(pooled["checkpoint"]).is_file():
+    vae = load_imitator(pooled["checkpoint"])
+    zs, who = [], []
+    for k, p in enumerate(res["players"]):
+        reader = DatasetReader(p["dataset"], verify="none")
+        ds = StackDataset(reader, list(range(len(reader))))
+        idx = np.sort(np.random.default_rng(k).permutation(len(ds))[:400])
+        with torch.no_grad():
+            zs.append(vae.encoder(vae.scale(ds[idx][0]))[0].double().numpy())
+        who += [k] * len(idx)
+    z = np.concatenate(zs); who = np.array(who)
+    zc = z - z.mean(0); _, _, vt = np.linalg.svd(zc, full_matrices=False); pc = zc @ vt[:2].T
+    plt.figure(figsize=(6, 5))
+    for k, n in enumerate(names):
+        plt.scatter(pc[who == k, 0], pc[who == k, 1], s=4, alpha=0.5, label=n)
+    plt.xlabel("PC 1"); plt.ylabel("PC 2"); plt.legend(markerscale=3, fontsize=7)
+    plt.title("latent means of the pooled Combined VAE, coloured by player"); plt.show()
+else:
+    print("no pooled Combined VAE in this run: rerun identify with identify.pooled_vae=true")'''),
     ],
 }
 

@@ -55,10 +55,13 @@ class Algorithm1Callback(L.Callback):
             ``periodic_episodes`` episodes per condition, logged under ``eval_periodic/``.
         output_dir: where the per-episode CSV and confusion PNGs go (default: the trainer's root).
         force: evaluate even if episode seeds overlap training seeds (warns loudly).
+        driver: ``player`` (Algorithm 1) or ``imitator`` (the clone plays; adds ``clone_score``).
+        full_games: with ``driver=imitator``, full games for the clone's and the player's score.
     """
 
     def __init__(self, player: Player, game: str, conditions: dict, n_envs: int = 16, workers: int = 0, every_n_epochs: int = 0,
-                 periodic_episodes: int = 30, output_dir: str | None = None, force: bool = False) -> None:
+                 periodic_episodes: int = 30, output_dir: str | None = None, force: bool = False,
+                 driver: str = "player", full_games: int = 10) -> None:
         self.player = player
         self.game = game
         self.conditions = [Condition.from_config(c) for c in conditions.values()]
@@ -68,6 +71,8 @@ class Algorithm1Callback(L.Callback):
         self.periodic_episodes = periodic_episodes
         self.output_dir = output_dir
         self.force = force
+        self.driver = driver
+        self.full_games = full_games
         self.results: dict = {}
         self._labels: list[str] | None = None
 
@@ -79,7 +84,8 @@ class Algorithm1Callback(L.Callback):
         out = {}
         for cond in conds:
             res = evaluate(self.player, {name: pl_module}, self.game, cond, n_envs=self.n_envs,
-                           workers=self.workers, training_seeds=seeds, force=self.force)[name]
+                           workers=self.workers, training_seeds=seeds, force=self.force,
+                           driver=self.driver if prefix == "eval" else "player", full_games=self.full_games)[name]
             log_condition(trainer, f"{prefix}/{cond.name}", res, self._labels, trainer.global_step)
             log.info("%s %s: %.2f%% +- %.2f (%d episodes, %d steps, %.0f s)", prefix, cond.name, 100 * res["mean"],
                      100 * res["se2"], res["episodes"], res["steps"], res["wall_time_s"])

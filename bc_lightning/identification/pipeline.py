@@ -341,6 +341,8 @@ def train_pooled_vae(cfg: DictConfig, ccfgs: list[DictConfig], players: list, ou
     pc = copy.deepcopy(cfg)
     OmegaConf.set_struct(pc, False)
     pc.model = cfg.identify.pooled_model
+    if cfg.identify.get("pooled_epochs"):
+        pc.epochs = int(cfg.identify.pooled_epochs)
     pc.paths.output_dir = str(run)
     last = run / "checkpoints" / "last.ckpt"
     pc.ckpt_path = str(last) if last.is_file() else None

@@ -38,3 +38,5 @@ algorithm1:
   periodic_episodes: 30
   output_dir: ${paths.output_dir}
   force: false
+  driver: ${eval.driver}   # imitator: the clone plays (clone_score in results.json)
+  full_games: ${eval.full_games}
