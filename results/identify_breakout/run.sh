@@ -2,7 +2,7 @@
 # Who is playing? on the Breakout ladder: K = 6 players (random, four snapshots of one PPO run, and
 # the shipped player, which is a separate ~600k-step run of similar skill to the 600k snapshot).
 # Reduced budget for a 2-core CPU (about 30-40 min there, alone): 120 trajectories per player
-# (the paper's 4:1:1 start mix; paper 300), 10 epochs (paper 20), 30 held-out trajectories per
+# (the paper's 4:1:1 start mix; paper 300), 8 epochs (paper 20), 30 held-out trajectories per
 # player, 30 cross-imitation episodes per driver (paper's Algorithm 1: 300), the pooled Combined
 # VAE for 1 epoch. Resumable: rerun the same command (same RUN folder) after a kill.
 # Usage: LADDER=/path/to/Breakout-s1/checkpoints results/identify_breakout/run.sh
@@ -13,7 +13,7 @@ RUN=${RUN:-outputs/identify/Breakout_ladder}
 OUT=results/identify_breakout
 players="[random,file:$LADDER/ppo_100000_steps.zip,file:$LADDER/ppo_200000_steps.zip,file:$LADDER/ppo_400000_steps.zip,file:$LADDER/ppo_600000_steps.zip,embedded]"
 cmd=(python -m bc_lightning.identify game=Breakout "players=$players" model=cnn
-     data.protocol.trajectories=120 epochs=10 eval.heldout.episodes=30 eval.interpolatory.episodes=30
+     data.protocol.trajectories=120 epochs=8 eval.heldout.episodes=30 eval.interpolatory.episodes=30
      identify.pooled_vae=true identify.pooled_epochs=1 "hydra.run.dir=$RUN")
 echo "${cmd[@]}" > "$OUT/command.txt"
 start=$(date +%s)
