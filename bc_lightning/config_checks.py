@@ -174,6 +174,19 @@ def _check_cache_root(cfg: DictConfig) -> None:
     # A read-only cache_root can still serve complete datasets (checked when the dataset opens).
 
 
+def _eval_conditions(cfg: DictConfig) -> list[str]:
+    """The evaluation conditions under ``eval`` (its other keys, ``driver`` and ``full_games``, are options)."""
+    return [k for k, v in (cfg.get("eval") or {}).items() if isinstance(v, Mapping) or OmegaConf.is_dict(v)]
+
+
+def check_driver(cfg: DictConfig) -> None:
+    """``eval.driver`` (who is at the controls in Algorithm 1) and its full-game count."""
+    if "driver" in (cfg.get("eval") or {}):
+        check_choice(cfg, "eval.driver", ("player", "imitator"))
+    if "full_games" in (cfg.get("eval") or {}):
+        check_int(cfg, "eval.full_games", 1)
+
+
 def check_eval_condition(cfg: DictConfig, key: str) -> None:
     check_protocol(cfg, key, "episodes", "episode")
     name = _get(cfg, f"{key}.name")
@@ -321,7 +334,8 @@ def check_train(cfg: DictConfig) -> None:
         check_int(cfg, "callbacks.algorithm1.every_n_epochs", 0)
         check_int(cfg, "callbacks.algorithm1.periodic_episodes", 1)
         force = check_bool(cfg, "callbacks.algorithm1.force")
-        for c in cfg.get("eval") or {}:  # what users override; the callback's conditions point here
+        check_driver(cfg)
+        for c in _eval_conditions(cfg):  # what users override; the callback's conditions point here
             check_eval_condition(cfg, f"eval.{c}")
         conds = alg1.conditions
         for c in conds:
@@ -365,10 +379,11 @@ def check_evaluate(cfg: DictConfig) -> None:
     names = list(_get(cfg, "conditions") or [])
     if not names:
         raise ConfigError("conditions=[] is empty: choose from conditions=[interpolatory,extrapolatory].")
+    check_driver(cfg)
     for c in names:
-        if c not in (cfg.get("eval") or {}):
+        if c not in _eval_conditions(cfg):
             raise ConfigError(f"conditions: {c!r} is not an evaluation condition; choose from "
-                              f"{', '.join(cfg.eval)}.")
+                              f"{', '.join(_eval_conditions(cfg))}.")
         check_eval_condition(cfg, f"eval.{c}")
     check_eval_seeds(cfg, {c: cfg.eval[c] for c in names}, force=force, trajectories=int(cfg.data.protocol.trajectories))
 

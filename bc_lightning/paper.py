@@ -164,6 +164,8 @@ def protocol_deviations(cfg, *, training: bool = True, evaluation: bool = True, 
         out += _training_differences(cfg)
     if evaluation:
         conds = conditions if conditions is not None else (cfg.get("eval") or {})
+        if ((cfg.get("eval") or {}).get("driver") or "player") != "player":
+            out.append("the imitator drives, the player observes (eval.driver=imitator)")
         for c, paper in PROTOCOL["eval"].items():
             if c not in conds:
                 out.append(f"{c} not evaluated")

@@ -70,6 +70,12 @@ def _episodes(e: dict) -> int:
     return sum(int(e["entry"][c]["episodes"]) for c in ("interpolatory", "extrapolatory") if isinstance(e["entry"].get(c), dict))
 
 
+def _clone_driven(e: dict) -> bool:
+    """An evaluation with the imitator at the controls (eval.driver=imitator)."""
+    return any(isinstance(e["entry"].get(c), dict) and "clone_score" in e["entry"][c]
+               for c in ("interpolatory", "extrapolatory"))
+
+
 def collect(root: Path, weights: str = "best") -> tuple[list[dict], list[str]]:
     """One row per (game, model) found below ``root``, and warnings about everything left out.
 
@@ -95,6 +101,11 @@ def collect(root: Path, weights: str = "best") -> tuple[list[dict], list[str]]:
         groups.setdefault((e["game"], e["model"]), []).append(e)
     rows = []
     for (game, model), cands in groups.items():
+        clones = sorted((e for e in cands if _clone_driven(e)), key=lambda e: e["source"])
+        cands = [e for e in cands if not _clone_driven(e)]
+        if not cands:
+            warns.append(f"{game} {model}: only imitator-driven evaluations ({clones[0]['source']}); no Algorithm-1 row")
+            continue
         cands.sort(key=lambda e: (WEIGHTS.index(e["weights"]) if e["weights"] in WEIGHTS else 9,
                                   bool(e["label"]), -_episodes(e), e["source"]))
         e = cands[0]
@@ -126,6 +137,20 @@ def collect(root: Path, weights: str = "best") -> tuple[list[dict], list[str]]:
             warns.append(f"{game} {model}: no training results.json below {root} names checkpoint {e['checkpoint']}; "
                          "the row has no training counts")
         labels.append(e["label"])
+        if clones:
+            # The clone drove: its scores go beside the player's; its agreement, measured on the
+            # clone's own states, never replaces Algorithm 1's (nor does its label join the row's).
+            c_e = clones[0]
+            row["clone_source"] = c_e["source"]
+            for c in ("interpolatory", "extrapolatory"):
+                v = c_e["entry"].get(c)
+                if isinstance(v, dict) and isinstance(v.get("clone_score"), dict):
+                    sc = v["clone_score"]
+                    row[f"{c}_clone_first_life"] = sc["first_life_mean"]
+                    row[f"{c}_player_first_life"] = sc["player_first_life_mean"]
+                    row["clone_full_game"] = sc["full_game_mean"]
+                    row["player_full_game"] = sc["player_full_game_mean"]
+                    row[f"{c}_imitator_driven_mean"] = 100 * v["mean"]
         row["label"] = "; ".join(dict.fromkeys(x for lab in labels if lab for x in lab.split("; ")))
         rows.append(row)
     covered = {(r["game"], r["model"]) for r in rows}
@@ -141,9 +166,20 @@ def _cell(row: dict, c: str) -> str:
     return f"{row[c + '_mean']:.1f} ± {row[c + '_se2']:.1f}" if c + "_mean" in row else "—"
 
 
+def _clone_cell(row: dict) -> str:
+    """The clone's own score beside the player's: first life (interpolatory episodes) / full game."""
+    if "interpolatory_clone_first_life" not in row and "clone_full_game" not in row:
+        return "—"
+    fl = (f"{row['interpolatory_clone_first_life']:.1f} vs {row['interpolatory_player_first_life']:.1f}"
+          if "interpolatory_clone_first_life" in row else "—")
+    return f"{fl} / {row['clone_full_game']:.1f} vs {row['player_full_game']:.1f}"
+
+
 def markdown(rows: list[dict], warnings: list[str] = ()) -> str:
-    out = ["| Game | Model | Weights | Interp. ours | Interp. paper | Extrap. ours | Extrap. paper | Train/val stacks (ours) | Train/val stacks (paper) | Player |",
-           "|---|---|---|---|---|---|---|---|---|---|"]
+    clone = any("clone_full_game" in r for r in rows)
+    head = "| Game | Model | Weights | Interp. ours | Interp. paper | Extrap. ours | Extrap. paper | Train/val stacks (ours) | Train/val stacks (paper) | Player |"
+    out = [head + (" Clone score vs player (first life / full game) |" if clone else ""),
+           "|---|---|---|---|---|---|---|---|---|---|" + ("---|" if clone else "")]
     skipped = sorted({r["game"] for r in rows if "skipped" in r and "interpolatory_mean" not in r})
     for r in rows:
         if r["game"] in skipped:
@@ -155,6 +191,7 @@ def markdown(rows: list[dict], warnings: list[str] = ()) -> str:
             f"| {r['game']} | {r['model']} | {r.get('weights', '—')} | {_cell(r, 'interpolatory')} | {paper[0] if paper else '—'} | "
             f"{_cell(r, 'extrapolatory')} | {paper[1] if paper else '—'} | {ours_n} | "
             f"{f'{t1[0]:,} / {t1[1]:,}' if t1 else '—'} | {r.get('player', '')}{' (departs from the paper: ' + r['label'] + ')' if r.get('label') else ''} |"
+            + (f" {_clone_cell(r)} |" if clone else "")
         )
     if skipped:
         out += ["", f"Not run, no player available (nothing was substituted): {', '.join(skipped)}."]

@@ -121,13 +121,50 @@ def _complete_results(out_dir: Path, resume: str | None, callbacks: list) -> dic
     return prev
 
 
+def fit(cfg: DictConfig, dm, out_dir: Path, ckpt_path: str | None = None, started_at: float | None = None):
+    """Build ``cfg.model``, its callbacks, logger and Trainer, and fit on ``dm`` (resuming ``ckpt_path``).
+
+    Returns ``(trainer, model, callbacks)``; ``trainer`` is None when ``out_dir``'s results.json is
+    already complete for ``ckpt_path`` (resuming it would add nothing).
+    """
+    from hydra.utils import instantiate
+
+    from bc_lightning.callbacks import ResumeState, TrainingInterrupted
+
+    model = instantiate(cfg.model)
+    # The HParams tab gets the run's own short list at the end (run_hparams), not every model argument.
+    model._log_hyperparams = False
+    callbacks = [instantiate(c) for c in (cfg.get("callbacks") or {}).values() if c is not None and "_target_" in c]
+    if _complete_results(out_dir, ckpt_path, callbacks) is not None:
+        return None, model, callbacks
+    logger = instantiate(cfg.logger) if cfg.get("logger") else False
+    # A multi-stage model (the Separate VAE) knows how many epochs it needs in all (check_train
+    # refused a trainer.max_epochs that fits neither ``epochs`` nor that total).
+    max_epochs = int(getattr(model, "total_epochs", None) or cfg.trainer.max_epochs)
+    clock = next((c for c in callbacks if isinstance(c, ResumeState)), None)
+    if clock is not None and started_at is not None:
+        clock.started_at = started_at
+    trainer = instantiate(cfg.trainer, callbacks=callbacks, logger=logger, max_epochs=max_epochs)
+    try:
+        trainer.fit(model, datamodule=dm, ckpt_path=ckpt_path, weights_only=True)
+    except TrainingInterrupted as e:
+        log.warning("%s. Resume with:\n  %s", e, resume_command(out_dir))
+        raise
+    if "val/acc" not in trainer.callback_metrics:
+        # Nothing was left to train (a finished run resumed, e.g. one killed during its final
+        # evaluation): validate the final weights so that results.json has them.
+        log.info("no training left in %s: validating the final weights", ckpt_path)
+        trainer.validate(model, datamodule=dm, verbose=False)
+    return trainer, model, callbacks
+
+
 def train(cfg: DictConfig) -> dict:
     """Run the whole pipeline for one (game, model) and return the metrics dict."""
     check_train(cfg)  # every value, before any heavy import or expensive work
     import lightning as L
     from hydra.utils import instantiate
 
-    from bc_lightning.callbacks import ResumeState, TrainingInterrupted
+    from bc_lightning.callbacks import ResumeState
     from bc_lightning.games import check_game
 
     t0 = time.time()
@@ -166,34 +203,13 @@ def train(cfg: DictConfig) -> dict:
         return results
     dm, data_info = build_datamodule(cfg, player)
     log.info("dataset: %s (%d train / %d val trajectories)", data_info["dataset_dir"], len(dm.train_idx), len(dm.val_idx))
-    model = instantiate(cfg.model)
-    # The HParams tab gets the run's own short list at the end (run_hparams), not every model argument.
-    model._log_hyperparams = False
-    callbacks = [instantiate(c) for c in (cfg.get("callbacks") or {}).values() if c is not None and "_target_" in c]
-    logger = instantiate(cfg.logger) if cfg.get("logger") else False
-    # A multi-stage model (the Separate VAE) knows how many epochs it needs in all (check_train
-    # refused a trainer.max_epochs that fits neither ``epochs`` nor that total).
-    max_epochs = int(getattr(model, "total_epochs", None) or cfg.trainer.max_epochs)
     resume = ckpt_path
-    done = _complete_results(out_dir, resume, callbacks)
-    if done is not None:
+    trainer, model, callbacks = fit(cfg, dm, out_dir, ckpt_path=resume, started_at=t0)
+    if trainer is None:
         # Resuming a finished run must never replace its results with emptier ones.
         log.info("%s is complete for %s: nothing to resume", out_dir / "results.json", resume)
-        return done
+        return json.loads((out_dir / "results.json").read_text())
     clock = next((c for c in callbacks if isinstance(c, ResumeState)), None)
-    if clock is not None:
-        clock.started_at = t0
-    trainer = instantiate(cfg.trainer, callbacks=callbacks, logger=logger, max_epochs=max_epochs)
-    try:
-        trainer.fit(model, datamodule=dm, ckpt_path=resume, weights_only=True)
-    except TrainingInterrupted as e:
-        log.warning("%s. Resume with:\n  %s", e, resume_command(out_dir))
-        raise
-    if "val/acc" not in trainer.callback_metrics:
-        # Nothing was left to train (a finished run resumed, e.g. one killed during its final
-        # evaluation): validate the final weights so that results.json has them.
-        log.info("no training left in %s: validating the final weights", resume)
-        trainer.validate(model, datamodule=dm, verbose=False)
 
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items() if v.numel() == 1}
     prev_p = out_dir / "results.json"

@@ -51,10 +51,13 @@ class Algorithm1Callback(L.Callback):
             ``periodic_episodes`` episodes per condition, logged under ``eval_periodic/``.
         output_dir: where the per-episode CSV and confusion PNGs go (default: the trainer's root).
         force: evaluate even if episode seeds overlap training seeds (warns loudly).
+        driver: ``player`` (Algorithm 1) or ``imitator`` (the clone plays; adds ``clone_score``).
+        full_games: with ``driver=imitator``, full games for the clone's and the player's score.
     """
 
     def __init__(self, player: Player, game: str, conditions: dict, n_envs: int = 16, workers: int = 0, every_n_epochs: int = 0,
-                 periodic_episodes: int = 30, output_dir: str | None = None, force: bool = False) -> None:
+                 periodic_episodes: int = 30, output_dir: str | None = None, force: bool = False,
+                 driver: str = "player", full_games: int = 10) -> None:
         self.player = player
         self.game = game
         self.conditions = [Condition.from_config(c) for c in conditions.values()]
@@ -64,6 +67,8 @@ class Algorithm1Callback(L.Callback):
         self.periodic_episodes = periodic_episodes
         self.output_dir = output_dir
         self.force = force
+        self.driver = driver
+        self.full_games = full_games
         self.results: dict = {}
         self._labels: list[str] | None = None
 
@@ -75,7 +80,8 @@ class Algorithm1Callback(L.Callback):
         out = {}
         for cond in conds:
             res = evaluate(self.player, {name: pl_module}, self.game, cond, n_envs=self.n_envs,
-                           workers=self.workers, training_seeds=seeds, force=self.force)[name]
+                           workers=self.workers, training_seeds=seeds, force=self.force,
+                           driver=self.driver if prefix == "eval" else "player", full_games=self.full_games)[name]
             # Periodic runs score the weights of the epoch that just ended, the last run the final ones.
             weights = "final" if prefix == "eval" else "current"
             res = {**res, "weights": weights, "epoch": int(trainer.current_epoch), "global_step": int(trainer.global_step)}
