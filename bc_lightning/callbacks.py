@@ -190,7 +190,7 @@ class SyntheticFrames(L.Callback):
             return
         import matplotlib.pyplot as plt
 
-        from bc_lightning.evaluation.callback import action_labels
+        from bc_lightning.games import action_labels
         from bc_lightning.synthesize import synthetic_frames_figure
 
         path = Path(self.output_dir or trainer.default_root_dir) / "synthetic_frames.png"

@@ -103,7 +103,7 @@ def evaluate_card(zip_path: Path, game: str, episodes: int, seed: int, sticky_p:
     """Score the player and a random player on the same seeds (full games, raw reward), the
     player's action distribution over those games, and its score with the protocol's sticky
     actions (``sticky_p``, as the environment factory applies them) beside the score without."""
-    from bc_lightning.evaluation.callback import action_labels
+    from bc_lightning.games import action_labels
 
     player = load_player(zip_path, game)
     scores, counts = play_games(player, game, episodes=episodes, seed=seed)
