@@ -24,6 +24,9 @@ from bc_lightning.players.sources import EMBEDDED_DIR, embedded_games, embedded_
 from bc_lightning.players.score import score_player
 
 
+# Small forward passes are far faster on one thread on a busy 2-core machine.
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
 EMBEDDED = [(g, v) for g in embedded_games() for v in embedded_variants(g)]
 
 
