@@ -166,12 +166,13 @@ def test_ctrl_c_exits_quietly(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(REPO), "OMP_NUM_THREADS": "1"}
     env.pop("HYDRA_FULL_ERROR", None)
     p = subprocess.Popen([sys.executable, "-m", "bc_lightning.generate", f"hydra.run.dir={tmp_path / 'run'}",
-                          f"paths.cache_dir={tmp_path / 'cache'}", "data.protocol.trajectories=60", "data.workers=2",
+                          f"paths.cache_dir={tmp_path / 'cache'}", "data.protocol.trajectories=300", "data.workers=2",
                           "data.n_envs=4"], cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True, start_new_session=True)
     deadline = time.time() + 120
     # Interrupt once the first trajectory is committed, so generation and its workers are running.
-    while time.time() < deadline and not list((tmp_path / "cache").rglob("00000.json")):
+    # Any committed trajectory will do (they commit out of order); 300 of them cannot all be done by then.
+    while time.time() < deadline and not list((tmp_path / "cache").rglob("trajectories/*.json")):
         time.sleep(0.2)
     os.killpg(p.pid, signal.SIGINT)  # like Ctrl-C in a terminal: the whole process group
     out, err = p.communicate(timeout=60)
