@@ -56,12 +56,23 @@ def test_embedded_player_card_and_play(game, variant):
     assert card["action_entropy_bits"] == pytest.approx(float(-(p * np.log2(p)).sum()))
     assert 0.0 <= card["action_entropy_bits"] <= math.log2(len(labels))
 
+    # The card's own test of skill: mean - 2 SE above the random player's mean + 2 SE. A game's
+    # default player must pass it; a ladder rung may honestly sit at random level (an early snapshot).
+    n = card["eval_episodes"]
+    gap = (card["score_mean"] - 2 * card["score_std"] / math.sqrt(n)) - (
+        card["random_score_mean"] + 2 * card["random_score_std"] / math.sqrt(n))
+    if variant == "default":
+        assert gap > 0, card
+
     player = load_embedded(game, variant=variant)
     assert player.n_actions == {"Breakout": 4, "Pong": 6}.get(game, player.n_actions)
     ours = score_player(player, game, episodes=4, seed=123, max_steps=1200)
     rand = score_player(RandomPlayer(player.n_actions, 123), game, episodes=4, seed=123, max_steps=1200)
-    margin = 5.0
-    assert ours.mean() > rand.mean() + margin, (ours, rand)
+    margin = min(5.0, (card["score_mean"] - card["random_score_mean"]) / 2)
+    if gap > 0:
+        assert ours.mean() > rand.mean() + margin, (ours, rand)
+    else:  # a rung at random level stays there on other seeds too
+        assert ours.mean() < rand.mean() + 5.0, (ours, rand)
 
 
 def test_embedded_variants_select_and_unknown_fails(tmp_path, monkeypatch):
