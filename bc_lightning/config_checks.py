@@ -329,7 +329,9 @@ def check_train(cfg: DictConfig) -> None:
     check_trainer(cfg, name)
     callbacks = cfg.get("callbacks") or {}
     alg1 = callbacks.get("algorithm1")
-    if alg1 is not None:
+    # Only a callback with a _target_ is instantiated (an experiment's overrides of a removed one,
+    # e.g. identify's `algorithm1: null` under experiment=quick, leave a bare dict that does nothing).
+    if alg1 is not None and "_target_" in alg1:
         check_workers(cfg, "callbacks.algorithm1.")
         check_int(cfg, "callbacks.algorithm1.every_n_epochs", 0)
         check_int(cfg, "callbacks.algorithm1.periodic_episodes", 1)

@@ -23,7 +23,10 @@ player: null            # set for each clone from its entry in players
 seed: 0                 # clone k trains with seed + k
 epochs: 20
 ckpt_path: null
+checkpoint_every_min: 10   # each clone's last.ckpt is also saved every this many minutes
 torch_threads: null
+run_tag: ""
+debug_mode: null
 skip_missing_player: false
 tags: [identify]
 

@@ -116,21 +116,26 @@ def test_imitator_driver_with_the_player_as_its_own_imitator(breakout_player, tm
     # results.json carries clone_score; the report puts it in its own column, Algorithm 1's row untouched.
     from bc_lightning.evaluation.algorithm1 import summary_row
 
-    (tmp_path / "results.json").write_text(json.dumps({"game": "Breakout", "player": {"name": "p"}, "imitators": {
-        "cnn": {"model": "cnn", "interpolatory": summary_row(res)}}}))
+    # One evaluation with the player driving (Algorithm 1) and one with the clone driving, of the same weights.
+    for sub, r in (("player_drives", own), ("clone_drives", res)):
+        (tmp_path / sub).mkdir()
+        (tmp_path / sub / "results.json").write_text(json.dumps({"game": "Breakout", "player": {"name": "p"}, "imitators": {
+            "cnn": {"model": "cnn", "weights": "best", "interpolatory": summary_row(r)}}}))
     text = write_report(tmp_path)[0].read_text()
     assert "Clone score vs player (first life / full game)" in text
     want = f"{s['first_life_mean']:.1f} vs {s['player_first_life_mean']:.1f} / {s['full_game_mean']:.1f} vs"
-    assert want in text and "| Breakout | cnn | — |" in text
+    # The row's accuracy is Algorithm 1's (the player drove: 100%), never the clone-driven agreement.
+    assert want in text and "| Breakout | cnn | best | 100.0" in text
 
 
 def test_protocol_deviation_names_the_imitator_driver():
     from bc_lightning.paper import protocol_deviations
 
     with initialize_config_dir(str(conf_dir()), version_base="1.3"):
-        assert protocol_deviations(compose("evaluate")) == []
+        base = protocol_deviations(compose("evaluate"))
+        assert not any("driver" in x for x in base)  # the embedded player is named; the driver is not
         assert protocol_deviations(compose("evaluate", overrides=["eval.driver=imitator"])) == [
-            "the imitator drives, the player observes (eval.driver=imitator)"]
+            "the imitator drives, the player observes (eval.driver=imitator)", *base]
 
 
 # -------------------------------------------------------------------------- the identify app

@@ -48,3 +48,4 @@ class PooledDataModule(AtariDataModule):
         self.val_set = PooledStackDataset([m.val_set for m in modules])
         self.train_idx = [i for m in modules for i in m.train_idx]
         self.val_idx = [i for m in modules for i in m.val_idx]
+        self._resume: dict | None = None  # the loader position a resumed fit restores (AtariDataModule's)
