@@ -292,16 +292,15 @@ def check_trainer(cfg: DictConfig, model_name: str) -> None:
 
 def check_ckpt(path: str | Path, cfg: DictConfig, model_name: str, what: str | None = None) -> None:
     """A checkpoint to resume must be an imitator checkpoint of the configured model, game and size."""
-    import torch
 
     what = what or f"ckpt_path={str(path)!r}"
     p = Path(path).expanduser()
     if not p.is_file():
         raise ConfigError(f"{what} is invalid: no such file. Give a .ckpt file, or ckpt_path=last.")
-    try:
-        hp = torch.load(p, map_location="cpu", weights_only=True, mmap=True).get("hyper_parameters") or {}
-    except Exception as e:  # noqa: BLE001 - any unreadable file is the same user error
-        raise ConfigError(f"{what} is not a readable Lightning checkpoint ({type(e).__name__}).") from e
+    from bc_lightning.checkpoint_io import load_checkpoint
+
+    # The one safe reader: its error names the file and says whether it carries code or is corrupt.
+    hp = load_checkpoint(p).get("hyper_parameters") or {}
     if hp.get("model_name") != model_name or hp.get("game") != cfg.game.name:
         raise ConfigError(
             f"{what} is a {hp.get('model_name')} checkpoint for {hp.get('game')}, but this run trains "

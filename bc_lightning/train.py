@@ -336,9 +336,10 @@ def main(cfg: DictConfig) -> float | None:
 
     try:
         with cli_errors():
-            results = train(cfg)
-    except TrainingInterrupted as e:
-        sys.exit(128 + e.signum)  # the shell's convention: 130 for Ctrl-C, 143 for SIGTERM
+            try:
+                results = train(cfg)
+            except TrainingInterrupted as e:  # not an error: it saved a checkpoint and said how to resume
+                sys.exit(128 + e.signum)  # the shell's convention: 130 for Ctrl-C, 143 for SIGTERM
     except BaseException:  # an error, or Ctrl-C before training began
         remove_empty_run_folder(cfg.paths.output_dir)  # a failed start leaves no folder that looks like a run
         raise

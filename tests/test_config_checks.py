@@ -175,7 +175,7 @@ def test_ctrl_c_exits_quietly(tmp_path):
     while time.time() < deadline and not list((tmp_path / "cache").rglob("trajectories/*.json")):
         time.sleep(0.2)
     os.killpg(p.pid, signal.SIGINT)  # like Ctrl-C in a terminal: the whole process group
-    out, err = p.communicate(timeout=60)
+    out, err = p.communicate(timeout=240)  # a loaded 2-core machine is slow to wind the workers down
     assert p.returncode == 130, err
     assert "Traceback" not in err + out, err
     assert "BrokenPipeError" not in err

@@ -424,7 +424,10 @@ def test_combined_trains_logs_and_decays_lr(tmp_path: Path) -> None:
     assert trainer.lr_scheduler_configs[0].interval == "step"
     assert opt.param_groups[0]["lr"] == pytest.approx(0.0, abs=1e-12)  # 4 steps, decayed to 0
     assert [t for t, _, _ in logger.images] == ["val/reconstructions"] * 2
-    assert logger.images[0][1] == (1, 4 * 86 + 2, 8 * 86 + 2)  # the 4 samples of the first val batch
+    from bc_lightning.models.base import GRID_HEADER_PX
+
+    # the 4 samples of the first val batch, under the header naming input and reconstruction
+    assert logger.images[0][1] == (1, GRID_HEADER_PX + 4 * 86 + 2, 8 * 86 + 2)
 
 
 def test_cnn_logs(tmp_path: Path) -> None:

@@ -180,9 +180,11 @@ def test_resuming_a_finished_run_never_empties_its_results(tmp_path, cache):
     at the final epoch, no results.json yet) is completed: final validation and Algorithm 1."""
     from bc_lightning.train import train
 
+    first = train(_cfg(tmp_path, cache, "model=cnn", "trainer.limit_train_batches=4", "eval.interpolatory.episodes=2",
+                       "eval.extrapolatory.episodes=2"))
+    # The README's resume: the same command with ckpt_path=last (which refuses a run with no checkpoint).
     cfg = _cfg(tmp_path, cache, "model=cnn", "trainer.limit_train_batches=4", "eval.interpolatory.episodes=2",
                "eval.extrapolatory.episodes=2", "ckpt_path=last")
-    first = train(cfg)
     saved = (tmp_path / "results.json").read_bytes()
     assert first["val_acc_final"] is not None and first["metrics"]
     again = train(cfg)
