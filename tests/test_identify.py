@@ -82,7 +82,9 @@ def test_roster_specs_names_and_errors(tmp_path):
     assert [e.name for e in r] == ["embedded", "random", "random-3", "ppo_50000_steps", "embedded_2", "noisy"]
     assert r[3].config == {"_target_": "bc_lightning.players.load_file", "path": f"{tmp_path}/ppo_50000_steps.zip",
                            "game": "Breakout"}
-    with pytest.raises(RosterError, match=r"'bogus:1' is not understood; use embedded, hub, random"):
+    v = parse_roster(["embedded", "embedded:ppo-s1-100k"], "Breakout", 4)[1]
+    assert (v.name, v.config["variant"]) == ("ppo-s1-100k", "ppo-s1-100k")
+    with pytest.raises(RosterError, match=r"'bogus:1' is not understood; use embedded, embedded:<variant>, hub, random"):
         parse_roster(["embedded", "bogus:1"], "Breakout", 4)
     with pytest.raises(RosterError, match="at least two players"):
         parse_roster(["embedded"], "Breakout", 4)

@@ -2,7 +2,7 @@
 
 ``players=[embedded,random,file:/path/a.zip]``; each entry is one of
 
-* ``embedded``: the game's embedded player;
+* ``embedded``: the game's embedded player; ``embedded:<variant>`` one of its variants;
 * ``hub``: the RL Zoo DQN from the Hugging Face Hub (cached);
 * ``random`` or ``random:<seed>``: uniformly random actions (:class:`StateRandomPlayer`);
 * ``file:<path>``: any SB3 zip;
@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-FORMS = "embedded, hub, random, random:<seed>, file:<path to an SB3 zip>, or {_target_: ..., name: ...}"
+FORMS = "embedded, embedded:<variant>, hub, random, random:<seed>, file:<path to an SB3 zip>, or {_target_: ..., name: ...}"
 
 
 class RosterError(ValueError):
@@ -72,6 +72,8 @@ def _from_string(spec: str, game: str, n_actions: int, cache_dir: str) -> tuple[
     kind = kind.strip().lower()
     if kind == "embedded" and not arg:
         return "embedded", {"_target_": "bc_lightning.players.load_embedded", "game": game}
+    if kind == "embedded":  # embedded:<variant>, e.g. embedded:ppo-s1-100k (an unknown one lists the variants)
+        return arg.strip(), {"_target_": "bc_lightning.players.load_embedded", "game": game, "variant": arg.strip()}
     if kind == "hub" and not arg:
         return "hub", {"_target_": "bc_lightning.players.load_hub", "game": game, "cache_dir": f"{cache_dir}/hub"}
     if kind == "random":

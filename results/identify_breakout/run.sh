@@ -5,13 +5,15 @@
 # (the paper's 4:1:1 start mix; paper 300), 8 epochs (paper 20), 30 held-out trajectories per
 # player, 30 cross-imitation episodes per driver (paper's Algorithm 1: 300), the pooled Combined
 # VAE for 1 epoch. Resumable: rerun the same command (same RUN folder) after a kill.
-# Usage: LADDER=/path/to/Breakout-s1/checkpoints results/identify_breakout/run.sh
+# Usage: results/identify_breakout/run.sh
+# The committed results were made from the seed-1 run's own checkpoints (LADDER=players_out/Breakout-s1/checkpoints,
+# file:$LADDER/ppo_<N>_steps.zip); the embedded ppo-s1-* variants are those checkpoints without
+# their optimizer state: the same policy weights, other file hashes (so other dataset folders).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-LADDER=${LADDER:-/work/main/players_out/Breakout-s1/checkpoints}
 RUN=${RUN:-outputs/identify/Breakout_ladder}
 OUT=results/identify_breakout
-players="[random,file:$LADDER/ppo_100000_steps.zip,file:$LADDER/ppo_200000_steps.zip,file:$LADDER/ppo_400000_steps.zip,file:$LADDER/ppo_600000_steps.zip,embedded]"
+players="[random,embedded:ppo-s1-100k,embedded:ppo-s1-200k,embedded:ppo-s1-400k,embedded:ppo-s1-600k,embedded]"
 cmd=(python -m bc_lightning.identify game=Breakout "players=$players" model=cnn
      data.protocol.trajectories=120 epochs=8 eval.heldout.episodes=30 eval.interpolatory.episodes=30
      identify.pooled_vae=true identify.pooled_epochs=1 "hydra.run.dir=$RUN")
