@@ -168,7 +168,10 @@ def test_ctrl_c_exits_quietly(tmp_path):
     p = subprocess.Popen([sys.executable, "-m", "bc_lightning.generate", f"hydra.run.dir={tmp_path / 'run'}",
                           f"paths.cache_dir={tmp_path / 'cache'}", "data.protocol.trajectories=300", "data.workers=2",
                           "data.n_envs=4"], cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True, start_new_session=True)
+                         text=True, start_new_session=True,
+                         # As a shell starts it: SIGINT at its default, whatever the test process inherited
+                         # (a parent that ignores SIGINT passes that on, and Python then never raises Ctrl-C).
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 120
     # Interrupt once the first trajectory is committed, so generation and its workers are running.
     # Any committed trajectory will do (they commit out of order); 300 of them cannot all be done by then.
