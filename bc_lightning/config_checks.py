@@ -342,7 +342,7 @@ def check_train(cfg: DictConfig) -> None:
         for c in conds:
             check_eval_condition(cfg, f"callbacks.algorithm1.conditions.{c}")
         from bc_lightning.data.protocol import Protocol
-        from bc_lightning.train import trajectories_needed
+        from bc_lightning.data.datamodule_factory import trajectories_needed
 
         need = trajectories_needed(Protocol.from_config(cfg.data.protocol), cfg.data.split, cfg.data.train_trajectories)
         check_eval_seeds(cfg, conds, force=force, trajectories=need)

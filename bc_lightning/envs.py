@@ -32,6 +32,7 @@ from stable_baselines3.common.vec_env import (
     VecFrameStack,
 )
 
+from bc_lightning.env_rules import PAPER_RULES, EnvRules
 from bc_lightning.games import env_id, n_actions
 
 log = logging.getLogger(__name__)
@@ -154,22 +155,22 @@ class AtariVecEnv:
         self,
         game: str,
         n_envs: int,
+        rules: EnvRules = PAPER_RULES,
         *,
-        sticky_p: float = 0.25,
-        terminal_on_life_loss: bool = True,
-        max_steps: int = 27_000,
         obs_out: np.ndarray | None = None,
     ) -> None:
-        """``obs_out``: an optional (n_envs, 4, 84, 84) uint8 buffer to hold :attr:`obs` (shared
-        memory, when a worker process plays these slots for :class:`ParallelAtariVecEnv`)."""
-        check_sticky_p(sticky_p)
+        """``rules``: sticky actions, life-loss rule and step cap. ``obs_out``: an optional
+        (n_envs, 4, 84, 84) uint8 buffer to hold :attr:`obs` (shared memory, when a worker process
+        plays these slots for :class:`ParallelAtariVecEnv`)."""
+        check_sticky_p(rules.sticky_p)
         self.game = game
         self.n_envs = n_envs
         self.n_actions = n_actions(game)
-        self.sticky_p = sticky_p
-        self.terminal_on_life_loss = terminal_on_life_loss
-        self.max_steps = max_steps
-        self.envs = [make_env(game, terminal_on_life_loss=terminal_on_life_loss) for _ in range(n_envs)]
+        self.rules = rules
+        self.sticky_p = rules.sticky_p
+        self.terminal_on_life_loss = rules.terminal_on_life_loss
+        self.max_steps = rules.max_steps
+        self.envs = [make_env(game, terminal_on_life_loss=rules.terminal_on_life_loss) for _ in range(n_envs)]
         self.fast_reseed = game in FAST_RESEED_GAMES
         # gym.make has loaded the ROM already; for a fast-reseed game the first trajectory need
         # not load it a second time (tests/test_envs.py checks a fresh env as well).
@@ -271,11 +272,9 @@ class AtariVecEnv:
 def make_vec_env(
     game: str,
     n_envs: int,
+    rules: EnvRules = PAPER_RULES,
     *,
     workers: int = 0,
-    sticky_p: float = 0.25,
-    terminal_on_life_loss: bool = True,
-    max_steps: int = 27_000,
 ) -> AtariVecEnv:
     """The lockstep env that generation and evaluation use: in-process, or over worker processes.
 
@@ -284,10 +283,9 @@ def make_vec_env(
     emulators use every core while the player's forward pass runs here. Both give the same
     observations and results bit for bit; only the wall time differs.
     """
-    kw = dict(sticky_p=sticky_p, terminal_on_life_loss=terminal_on_life_loss, max_steps=max_steps)
     workers = min(workers, n_envs)
     if workers <= 0:
-        return AtariVecEnv(game, n_envs, **kw)
+        return AtariVecEnv(game, n_envs, rules)
     from bc_lightning.envs_workers import ParallelAtariVecEnv
 
-    return ParallelAtariVecEnv(game, n_envs, workers=workers, **kw)
+    return ParallelAtariVecEnv(game, n_envs, rules, workers=workers)

@@ -33,6 +33,7 @@ import traceback
 from multiprocessing.connection import Connection
 import numpy as np
 
+from bc_lightning.env_rules import PAPER_RULES, EnvRules
 from bc_lightning.envs import FRAME_SHAPE, STACK, AtariVecEnv, StepResult, check_actions, check_sticky_p
 from bc_lightning.games import n_actions
 
@@ -84,7 +85,7 @@ def _worker(conn: Connection, buffer_fd: int) -> None:
     try:
         n_total, lo, hi, game, kw = conn.recv()
         full = _map(buffer_fd, (n_total, STACK, *FRAME_SHAPE))
-        env = AtariVecEnv(game, hi - lo, obs_out=full[lo:hi], **kw)
+        env = AtariVecEnv(game, hi - lo, EnvRules(**kw), obs_out=full[lo:hi])
         if not _send_quietly(conn, ("ok", None)):
             return
         while True:
@@ -114,13 +115,11 @@ class ParallelAtariVecEnv:
         self,
         game: str,
         n_envs: int,
+        rules: EnvRules = PAPER_RULES,
         *,
         workers: int = 2,
-        sticky_p: float = 0.25,
-        terminal_on_life_loss: bool = True,
-        max_steps: int = 27_000,
     ) -> None:
-        check_sticky_p(sticky_p)
+        check_sticky_p(rules.sticky_p)
         self.game = game
         self.n_envs = n_envs
         self.n_actions = n_actions(game)
@@ -132,7 +131,7 @@ class ParallelAtariVecEnv:
         bounds = np.linspace(0, n_envs, workers + 1).round().astype(int)
         self._blocks = [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
         self._owner = np.repeat(np.arange(workers), np.diff(bounds))
-        kw = dict(sticky_p=sticky_p, terminal_on_life_loss=terminal_on_life_loss, max_steps=max_steps)
+        kw = rules.as_dict()
         self._conns: list[Connection] = []
         self._procs: list[subprocess.Popen] = []
         self._pending = [0] * workers

@@ -24,7 +24,7 @@ log = logging.getLogger(__name__)
 def training_seeds(cfg: DictConfig, player) -> set[int]:
     """Seeds of the configured training data: from its manifest when it exists, and the
     protocol's derivation well beyond its count (datasets grow for Fig. 3)."""
-    from bc_lightning.data.generate import dataset_name
+    from bc_lightning.data.dataset_builder import dataset_name
     from bc_lightning.data.protocol import Protocol
 
     protocol = Protocol.from_config(cfg.data.protocol)

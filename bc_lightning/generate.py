@@ -20,7 +20,7 @@ def generate(cfg: DictConfig) -> dict:
     check_generate(cfg)  # every value, before any heavy import or expensive work
     from hydra.utils import instantiate
 
-    from bc_lightning.data.generate import ensure_dataset
+    from bc_lightning.data.dataset_builder import ensure_dataset
     from bc_lightning.data.protocol import Protocol
 
     log.info("run folder: %s", cfg.paths.output_dir)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from bc_lightning.env_rules import PAPER_RULES
+
 #: Table III: game -> model -> (interpolatory %, extrapolatory %).
 TABLE3: dict[str, dict[str, tuple[float, float]]] = {
     "BeamRider": {"combined": (76.4, 72.0), "cnn": (77.9, 73.8), "separate": (53.0, 47.4)},
@@ -33,9 +35,7 @@ TABLE1: dict[str, tuple[int, int]] = {
 PROTOCOL = {
     "trajectories": 300,
     "conditions": [[0, 4], [75, 1], [100, 1]],
-    "sticky_p": 0.25,
-    "terminal_on_life_loss": True,
-    "max_steps": 27_000,
+    **PAPER_RULES.as_dict(),  # sticky_p 0.25, terminal_on_life_loss, max_steps 27,000
     "val_fraction": 0.2,
     "epochs": 20,
     "batch_size": 32,

@@ -18,7 +18,7 @@ from bc_lightning.console import quiet_console
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="train_player")
 def main(cfg: DictConfig) -> dict:
     quiet_console()
-    from bc_lightning.players.train import train_player
+    from bc_lightning.players.ppo_training import train_player
 
     with cli_errors():
         check_player_training(cfg)

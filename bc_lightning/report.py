@@ -14,7 +14,10 @@ import json
 import logging
 from pathlib import Path
 
+import numpy as np
+
 from bc_lightning.config_checks import ConfigError, cli_errors, run_cli
+from bc_lightning.games import GAMES, action_labels
 from bc_lightning.models import MODELS
 from bc_lightning.paper import TABLE1, TABLE3
 
@@ -122,6 +125,9 @@ def collect(root: Path, weights: str = "best") -> tuple[list[dict], list[str]]:
                 row[f"{c}_mean"] = 100 * v["mean"]
                 row[f"{c}_se2"] = 100 * v["se2"]
                 row[f"{c}_episodes"] = v["episodes"]
+                row.update(_baseline(v, c))
+                if isinstance(row.get(f"{c}_majority_action"), int) and game in GAMES:
+                    row[f"{c}_majority_action"] = action_labels(game)[row[f"{c}_majority_action"]]
         labels = []
         if run is not None:
             r = run["results"]
@@ -162,6 +168,110 @@ def collect(root: Path, weights: str = "best") -> tuple[list[dict], list[str]]:
     return rows, warns
 
 
+def _baseline(v: dict, c: str) -> dict:
+    """The majority-action baseline and the player's action entropy of one condition's evaluation.
+
+    Recorded per episode (mean ± 2 SE, like the imitators') since evaluations write
+    ``majority_baseline``; for older files it is rebuilt from the confusion matrix, pooled over
+    steps (``{c}_majority_pooled``), and said so.
+    """
+    b = v.get("majority_baseline")
+    if isinstance(b, dict):
+        out = {f"{c}_majority_mean": 100 * b["mean"], f"{c}_majority_se2": 100 * b["se2"],
+               f"{c}_player_entropy_bits": b["player_entropy_bits"], f"{c}_majority_action": b["action"]}
+    elif v.get("confusion"):
+        counts = np.asarray(v["confusion"], float).sum(1)
+        if not counts.sum():
+            return {}
+        p = counts / counts.sum()
+        nz = p[p > 0]
+        out = {f"{c}_majority_mean": 100 * float(p.max()), f"{c}_majority_pooled": True,
+               f"{c}_player_entropy_bits": float(-(nz * np.log2(nz)).sum()), f"{c}_majority_action": int(p.argmax())}
+    else:
+        return {}
+    labels = v.get("actions")
+    if labels:
+        out[f"{c}_majority_action"] = labels[out[f"{c}_majority_action"]]
+    return out
+
+
+def _close(a: float, b: float, points: float = 3.0) -> bool:
+    return abs(a - b) <= points
+
+
+def headline(rows: list[dict]) -> dict:
+    """The paper's headline, on our rows and on the paper's: in how many games is the Combined VAE
+    within ±3 points of the CNN, interpolatory and extrapolatory; in how many is the Separate VAE
+    more than 2 SE behind both (the SE of the difference; the paper gives no SE, so there: behind
+    both at all)."""
+    by: dict[str, dict[str, dict]] = {}
+    for r in rows:
+        if "interpolatory_mean" in r and "extrapolatory_mean" in r:
+            by.setdefault(r["game"], {})[r["model"]] = r
+    conds = ("interpolatory", "extrapolatory")
+    games = sorted(g for g, m in by.items() if {"combined", "cnn", "separate"} <= set(m))
+    within, behind = [], []
+    for g in games:
+        m = by[g]
+        if all(_close(m["combined"][f"{c}_mean"], m["cnn"][f"{c}_mean"]) for c in conds):
+            within.append(g)
+        if all(m[o][f"{c}_mean"] - m["separate"][f"{c}_mean"]
+               > float(np.hypot(m[o][f"{c}_se2"], m["separate"][f"{c}_se2"]))
+               for c in conds for o in ("combined", "cnn")):
+            behind.append(g)
+    paper_within = [g for g, t in TABLE3.items() if all(_close(t["combined"][i], t["cnn"][i]) for i in (0, 1))]
+    paper_behind = [g for g, t in TABLE3.items()
+                    if all(t["separate"][i] < min(t["combined"][i], t["cnn"][i]) for i in (0, 1))]
+    return {"games": games, "combined_within_3": within, "separate_behind": behind,
+            "paper_games": sorted(TABLE3), "paper_combined_within_3": paper_within, "paper_separate_behind": paper_behind}
+
+
+def _headline_lines(h: dict) -> list[str]:
+    n, pn = len(h["games"]), len(h["paper_games"])
+    if not n:
+        return ["", "Headline: no game has all three imitators evaluated in both conditions yet."]
+    names = (lambda gs: f" ({', '.join(gs)})" if gs else "")
+    return [
+        "", "**Headline** (the paper's claim, computed on the rows above; only games with all three imitators in both conditions count):", "",
+        f"- Combined VAE within ±3 points of the CNN, interpolatory and extrapolatory: **{len(h['combined_within_3'])} of {n}** "
+        f"games{names(h['combined_within_3'])}; paper: {len(h['paper_combined_within_3'])} of {pn}{names(h['paper_combined_within_3'])}.",
+        f"- Separate VAE more than 2 SE behind both, in both conditions: **{len(h['separate_behind'])} of {n}**"
+        f"{names(h['separate_behind'])}; paper (behind both, no SE reported): {len(h['paper_separate_behind'])} of {pn}.",
+    ]
+
+
+def _difficulty_lines(rows: list[dict]) -> list[str]:
+    """Per game: how hard the player is to imitate (entropy, the majority-action baseline, the best model)."""
+    games: dict[str, dict] = {}
+    for r in rows:
+        if "interpolatory_player_entropy_bits" in r and r["game"] not in games:
+            games[r["game"]] = r
+    if not games:
+        return []
+    out = ["", "How hard each player is to imitate: the entropy of its selected actions in the evaluation episodes, and "
+           "what always predicting its most common action scores under Algorithm 1 (interpolatory / extrapolatory):", "",
+           "| Game | Player entropy (bits) | Majority action | Majority baseline, interp. | Majority baseline, extrap. |",
+           "|---|---|---|---|---|"]
+    pooled = False
+    for g, r in sorted(games.items()):
+        cells = []
+        for c in ("interpolatory", "extrapolatory"):
+            if f"{c}_majority_mean" not in r:
+                cells.append("—")
+            elif r.get(f"{c}_majority_pooled"):
+                pooled = True
+                cells.append(f"{r[f'{c}_majority_mean']:.1f}*")
+            else:
+                cells.append(f"{r[f'{c}_majority_mean']:.1f} ± {r[f'{c}_majority_se2']:.1f}")
+        ent = " / ".join(f"{r[f'{c}_player_entropy_bits']:.2f}" for c in ("interpolatory", "extrapolatory")
+                         if f"{c}_player_entropy_bits" in r)
+        out.append(f"| {g} | {ent} | {r.get('interpolatory_majority_action', '—')} | {cells[0]} | {cells[1]} |")
+    if pooled:
+        out += ["", "\* pooled over steps, rebuilt from the confusion matrix of an evaluation that predates the "
+                "per-episode baseline (the imitators' accuracy is a mean over episodes)."]
+    return out
+
+
 def _cell(row: dict, c: str) -> str:
     return f"{row[c + '_mean']:.1f} ± {row[c + '_se2']:.1f}" if c + "_mean" in row else "—"
 
@@ -193,6 +303,8 @@ def markdown(rows: list[dict], warnings: list[str] = ()) -> str:
             f"{f'{t1[0]:,} / {t1[1]:,}' if t1 else '—'} | {r.get('player', '')}{' (departs from the paper: ' + r['label'] + ')' if r.get('label') else ''} |"
             + (f" {_clone_cell(r)} |" if clone else "")
         )
+    out += _headline_lines(headline([r for r in rows if r["game"] not in skipped]))
+    out += _difficulty_lines([r for r in rows if r["game"] not in skipped])
     if skipped:
         out += ["", f"Not run, no player available (nothing was substituted): {', '.join(skipped)}."]
     shown = [r for r in rows if r["game"] not in skipped]

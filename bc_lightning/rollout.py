@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bc_lightning.envs import AtariVecEnv
-from bc_lightning.players.base import Player
+from bc_lightning.players.base import Player, act_keyed
 
 log = logging.getLogger(__name__)
 
@@ -106,13 +106,13 @@ def rollout(
     while env.active.any():
         obs = env.obs
         active = np.flatnonzero(env.active)
-        selected = np.zeros(env.n_envs, np.int64)
-        # Inactive slots hold stale observations; the batch keeps its size so that a slot's
-        # result never depends on how many neighbours are still playing.
-        selected[:] = player.act(obs)
         keys = np.full((env.n_envs, 2), -1, np.int64)
         for i in active:
             keys[i] = (episodes[i].spec.seed, len(episodes[i].selected))
+        selected = np.zeros(env.n_envs, np.int64)
+        # Inactive slots hold stale observations; the batch keeps its size so that a slot's
+        # result never depends on how many neighbours are still playing.
+        selected[:] = act_keyed(player, obs, keys)
         extra = {k: f(obs, keys) for k, f in observers.items()}
         for i in active:
             ep = episodes[i]

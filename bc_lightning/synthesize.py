@@ -162,7 +162,7 @@ def synthesize(cfg: DictConfig) -> dict:
 
     from bc_lightning.games import action_labels, check_game, n_actions
     from bc_lightning.models import load_imitator
-    from bc_lightning.train import build_datamodule
+    from bc_lightning.data.datamodule_factory import build_datamodule
 
     game = check_game(cfg.game.name)
     model = load_imitator(cfg.ckpt, game=game, n_actions=n_actions(game))

@@ -25,45 +25,6 @@ from bc_lightning.paper import protocol_deviations
 log = logging.getLogger(__name__)
 
 
-def trajectories_needed(protocol, split_cfg, train_trajectories: int | None) -> int:
-    """Trajectories the dataset must hold: the protocol's, plus extra ones when the requested
-    training-set size exceeds the training pool of the base split (Fig. 3)."""
-    from bc_lightning.data.datamodule import split_trajectories
-
-    base = protocol.trajectories
-    if train_trajectories is None:
-        return base
-    pseudo = [{"index": s.index, "random_actions": s.random_actions} for s in protocol.specs(base)]
-    pool, _ = split_trajectories(pseudo, base=base, val_fraction=split_cfg.val_fraction, seed=split_cfg.seed)
-    return base + max(0, int(train_trajectories) - len(pool))
-
-
-def build_datamodule(cfg: DictConfig, player):
-    """Get or generate the configured dataset and wrap it in the DataModule; returns (dm, info)."""
-    from bc_lightning.data.datamodule import AtariDataModule
-    from bc_lightning.data.generate import ensure_dataset
-    from bc_lightning.data.protocol import Protocol
-
-    d = cfg.data
-    protocol = Protocol.from_config(d.protocol)
-    need = trajectories_needed(protocol, d.split, d.train_trajectories)
-    reader, info = ensure_dataset(cfg.game.name, player, protocol, d.cache_root, n_envs=d.n_envs,
-                                  workers=d.workers,
-                                  trajectories=need, verify=d.verify)
-    dm = AtariDataModule(
-        reader,
-        base_trajectories=protocol.trajectories,
-        val_fraction=d.split.val_fraction,
-        split_seed=d.split.seed,
-        train_trajectories=d.train_trajectories,
-        batch_size=d.batch_size,
-        num_workers=d.num_workers,
-        pin_memory=d.pin_memory,
-        shuffle_seed=d.shuffle_seed,
-    )
-    return dm, info
-
-
 class ResumeError(ValueError):
     """``ckpt_path=last`` names a run folder without a checkpoint to resume."""
 
@@ -180,9 +141,9 @@ def train(cfg: DictConfig) -> dict:
         torch.set_num_threads(int(cfg.torch_threads))
 
     from bc_lightning.checkpoint_io import check_checkpoint
+    from bc_lightning.data.datamodule_factory import build_datamodule
     from bc_lightning.players import PlayerLoadError, player_record
 
-    ckpt_path = _resolve_ckpt(cfg.get("ckpt_path"), out_dir)
     check_checkpoint(ckpt_path)  # before the player, the data and the model: a bad file fails at once
 
     try:
@@ -203,17 +164,16 @@ def train(cfg: DictConfig) -> dict:
         return results
     dm, data_info = build_datamodule(cfg, player)
     log.info("dataset: %s (%d train / %d val trajectories)", data_info["dataset_dir"], len(dm.train_idx), len(dm.val_idx))
-    resume = ckpt_path
-    trainer, model, callbacks = fit(cfg, dm, out_dir, ckpt_path=resume, started_at=t0)
+    trainer, model, callbacks = fit(cfg, dm, out_dir, ckpt_path=ckpt_path, started_at=t0)
     if trainer is None:
         # Resuming a finished run must never replace its results with emptier ones.
-        log.info("%s is complete for %s: nothing to resume", out_dir / "results.json", resume)
+        log.info("%s is complete for %s: nothing to resume", out_dir / "results.json", ckpt_path)
         return json.loads((out_dir / "results.json").read_text())
     clock = next((c for c in callbacks if isinstance(c, ResumeState)), None)
 
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items() if v.numel() == 1}
     prev_p = out_dir / "results.json"
-    if resume is not None and prev_p.is_file():
+    if ckpt_path is not None and prev_p.is_file():
         try:  # training metrics of the epochs before the resume stay known
             metrics = {**(json.loads(prev_p.read_text()).get("metrics") or {}), **metrics}
         except json.JSONDecodeError:

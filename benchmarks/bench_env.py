@@ -14,11 +14,12 @@ from common import Timer, raw_emulator_steps_per_s
 from stable_baselines3.common.env_util import make_atari_env
 from stable_baselines3.common.vec_env import VecFrameStack
 
+from bc_lightning.env_rules import EnvRules
 from bc_lightning.envs import AtariVecEnv
 
 
 def ours(game: str, n: int, steps: int) -> float:
-    env = AtariVecEnv(game, n, sticky_p=0.25)
+    env = AtariVecEnv(game, n, EnvRules(sticky_p=0.25))
     rng = np.random.default_rng(0)
     seed = 0
     for i in range(n):

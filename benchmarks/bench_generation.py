@@ -19,7 +19,7 @@ from common import Timer, raw_emulator_steps_per_s
 from stable_baselines3.common.env_util import make_atari_env
 from stable_baselines3.common.vec_env import VecFrameStack
 
-from bc_lightning.data.generate import ensure_dataset
+from bc_lightning.data.dataset_builder import ensure_dataset
 from bc_lightning.data.protocol import Protocol
 from bc_lightning.players import load_embedded
 

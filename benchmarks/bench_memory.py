@@ -21,7 +21,7 @@ import numpy as np
 
 
 def write_synthetic(root: Path, steps: int, trajectories: int = 300) -> None:
-    from bc_lightning.data.generate import _manifest
+    from bc_lightning.data.dataset_builder import _manifest
     from bc_lightning.data.protocol import Protocol
     from bc_lightning.data.store import atomic_write_json, write_trajectory
     from bc_lightning.players import RandomPlayer

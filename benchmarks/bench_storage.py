@@ -19,7 +19,7 @@ import numpy as np
 from common import Timer
 
 from bc_lightning.data.datamodule import StackDataset
-from bc_lightning.data.generate import ensure_dataset
+from bc_lightning.data.dataset_builder import ensure_dataset
 from bc_lightning.data.protocol import Protocol
 from bc_lightning.players import load_embedded
 

@@ -23,7 +23,7 @@ import torch
 from common import Timer
 
 from bc_lightning.data.datamodule import AtariDataModule
-from bc_lightning.data.generate import ensure_dataset
+from bc_lightning.data.dataset_builder import ensure_dataset
 from bc_lightning.data.protocol import Protocol
 from bc_lightning.models import MODELS
 from bc_lightning.players import load_embedded

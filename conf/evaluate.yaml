@@ -7,6 +7,8 @@ defaults:
   - eval@eval.interpolatory: interpolatory
   - eval@eval.extrapolatory: extrapolatory
   - _self_
+  - budget: paper        # cpu: the episodes (and data) of each game's reduced protocol (conf/game_budget)
+  - optional game_budget: ${game}_${budget}
 
 checkpoints: []                  # imitator checkpoints of any of the three models
 conditions: [interpolatory, extrapolatory]

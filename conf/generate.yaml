@@ -5,6 +5,8 @@ defaults:
   - player: embedded
   - data: paper
   - _self_
+  - budget: paper        # cpu: the trajectories of each game's reduced protocol (conf/game_budget)
+  - optional game_budget: ${game}_${budget}
   - optional experiment: null
 
 trajectories: null    # default: data.protocol.trajectories

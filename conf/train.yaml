@@ -11,7 +11,9 @@ defaults:
   - eval@eval.interpolatory: interpolatory
   - eval@eval.extrapolatory: extrapolatory
   - _self_
+  - budget: paper        # cpu: each game's reduced protocol for a 2-core CPU (conf/game_budget)
   - optional game_model: ${game}_${model}   # per-game model overrides (e.g. Pong's CNN)
+  - optional game_budget: ${game}_${budget}   # per-game sizes of a reduced budget
   - experiment: null
   - hparams_search: null
   - launcher: null

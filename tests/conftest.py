@@ -47,7 +47,7 @@ def tiny_protocol():
 @pytest.fixture(scope="session")
 def tiny_dataset(tmp_path_factory, breakout_player, tiny_protocol):
     """A real Breakout dataset generated once per session: (reader, info, cache_root)."""
-    from bc_lightning.data.generate import ensure_dataset
+    from bc_lightning.data.dataset_builder import ensure_dataset
 
     root = tmp_path_factory.mktemp("cache")
     reader, info = ensure_dataset("Breakout", breakout_player, tiny_protocol, root, n_envs=6)

@@ -16,9 +16,10 @@ from bc_lightning.data.datamodule import (
     split_trajectories,
     training_order,
 )
-from bc_lightning.data.generate import ensure_dataset
+from bc_lightning.data.dataset_builder import ensure_dataset
 from bc_lightning.data.protocol import Protocol
 from bc_lightning.data.store import DatasetError, DatasetReader
+from bc_lightning.env_rules import EnvRules
 from bc_lightning.envs import AtariVecEnv
 from bc_lightning.players import RandomPlayer
 
@@ -57,7 +58,7 @@ def test_generation_is_deterministic(tiny_dataset, breakout_player, tiny_protoco
 def test_stacks_are_the_observations_the_player_saw(tiny_dataset, breakout_player, tiny_protocol):
     """Replaying each trajectory from its seed alone reproduces every stored stack and label."""
     reader, _, _ = tiny_dataset
-    env = AtariVecEnv("Breakout", 1, sticky_p=tiny_protocol.sticky_p, max_steps=tiny_protocol.max_steps)
+    env = AtariVecEnv("Breakout", 1, EnvRules(sticky_p=tiny_protocol.sticky_p, max_steps=tiny_protocol.max_steps))
     checked_prefix = 0
     for rec in reader.records[:8]:
         tr = reader.trajectory(rec["index"])
@@ -180,7 +181,7 @@ def test_a_bigger_cache_trains_exactly_the_configured_trajectories(tiny_dataset,
     from hydra import compose, initialize_config_dir
 
     from bc_lightning import conf_dir
-    from bc_lightning.train import build_datamodule
+    from bc_lightning.data.datamodule_factory import build_datamodule
 
     _, _, root = tiny_dataset
     shutil.copytree(root, tmp_path / "datasets", symlinks=False, ignore=shutil.ignore_patterns(".lock"))

@@ -10,6 +10,7 @@ import pytest
 from stable_baselines3.common.env_util import make_atari_env
 from stable_baselines3.common.vec_env import VecFrameStack
 
+from bc_lightning.env_rules import EnvRules
 from bc_lightning.envs import AtariVecEnv, make_env, make_vec_env
 from bc_lightning.games import GAMES, UnknownGameError, check_game
 
@@ -17,7 +18,7 @@ from bc_lightning.games import GAMES, UnknownGameError, check_game
 @pytest.mark.parametrize("game", ["Breakout", "Pong", "MsPacman"])
 def test_parity_with_sb3(game):
     """Our stacks equal make_atari_env + VecFrameStack(4) fed the same taken actions, step for step."""
-    ours = AtariVecEnv(game, 1, sticky_p=0.25)
+    ours = AtariVecEnv(game, 1, EnvRules(sticky_p=0.25))
     rng = np.random.default_rng(7)
     compared = repeats = 0
     for seed, n_random in [(3, 40), (11, 0), (5, 120), (8, 0), (21, 60), (2, 0), (13, 10)]:
@@ -43,7 +44,7 @@ def test_parity_with_sb3(game):
 
 
 def test_sticky_actions_and_selected_vs_taken():
-    env = AtariVecEnv("Pong", 2, sticky_p=0.25)
+    env = AtariVecEnv("Pong", 2, EnvRules(sticky_p=0.25))
     env.begin(0, 1)
     env.begin(1, 2)
     sel = np.array([2, 3])
@@ -65,7 +66,7 @@ def test_sticky_actions_and_selected_vs_taken():
 
 def test_terminal_on_life_loss_switch():
     """On: the trajectory ends at the first life loss. Off: it goes on with fewer lives."""
-    on = AtariVecEnv("Breakout", 1, sticky_p=0.0)
+    on = AtariVecEnv("Breakout", 1, EnvRules(sticky_p=0.0))
     on.begin(0, 4)
     rng = np.random.default_rng(0)
     lives = []
@@ -73,7 +74,7 @@ def test_terminal_on_life_loss_switch():
         lives.append(on.step(rng.integers(0, 4, size=1)).lives[0])
     assert lives[-1] == lives[0] - 1 and len(set(lives[:-1])) == 1
 
-    off = AtariVecEnv("Breakout", 1, sticky_p=0.0, terminal_on_life_loss=False, max_steps=600)
+    off = AtariVecEnv("Breakout", 1, EnvRules(sticky_p=0.0, terminal_on_life_loss=False, max_steps=600))
     off.begin(0, 4)
     seen = set()
     while off.active[0]:
@@ -119,7 +120,7 @@ def test_fast_reseed_is_bit_identical_to_a_full_seeded_reset(game):
     full = make_env(game, terminal_on_life_loss=False)
     # The first seed plays on a freshly built env (the ROM loaded by gym.make only), the others
     # after a trajectory from another seed.
-    fast = AtariVecEnv(game, 1, sticky_p=0.0, terminal_on_life_loss=False, max_steps=250)
+    fast = AtariVecEnv(game, 1, EnvRules(sticky_p=0.0, terminal_on_life_loss=False, max_steps=250))
     for seed in (7, 99, 5):
         fast.begin(0, seed)
         frame, _ = full.reset(seed=seed)
@@ -176,11 +177,11 @@ def test_a_reused_slot_plays_what_fresh_slots_and_sb3_play(game):
     regenerated alone. Seaquest (12 in a row) runs by default; every game with ``-m slow``."""
     from bc_lightning.data.protocol import derive_seed
 
-    reused = AtariVecEnv(game, 1, sticky_p=0.25)
+    reused = AtariVecEnv(game, 1, EnvRules(sticky_p=0.25))
     for k in range(12 if game == "Seaquest" else 10):
         seed, n_random = derive_seed(0, k), (0, 30)[k % 2]
         rand, taken, stacks = _trajectory(reused, seed, n_random)
-        fresh = AtariVecEnv(game, 1, sticky_p=0.25)
+        fresh = AtariVecEnv(game, 1, EnvRules(sticky_p=0.25))
         f_rand, f_taken, f_stacks = _trajectory(fresh, seed, n_random)
         fresh.close()
         assert (rand, taken) == (f_rand, f_taken) and np.array_equal(stacks, f_stacks), f"trajectory {k + 1}: reused slot != fresh slot"
@@ -204,7 +205,7 @@ class _ObsHashPlayer:
 @pytest.mark.parametrize("game", _GAMES_SLOW_BUT_SEAQUEST)
 def test_dataset_is_the_same_with_1_and_8_envs(game, tmp_path):
     """n_envs=1 plays all 8 trajectories in one reused slot; n_envs=8 gives each a fresh slot."""
-    from bc_lightning.data.generate import ensure_dataset
+    from bc_lightning.data.dataset_builder import ensure_dataset
     from bc_lightning.data.protocol import Protocol
 
     player = _ObsHashPlayer(GAMES[game])
@@ -235,8 +236,8 @@ def test_worker_processes_give_the_same_episodes_bit_for_bit(breakout_player):
     from bc_lightning.rollout import EpisodeSpec
 
     specs = [EpisodeSpec(i, 500 + i, (0, 30, 45)[i % 3]) for i in range(7)]
-    ours = _play(make_vec_env("Breakout", 4, workers=0, max_steps=150), specs, breakout_player)
-    par = make_vec_env("Breakout", 4, workers=2, max_steps=150)
+    ours = _play(make_vec_env("Breakout", 4, EnvRules(max_steps=150), workers=0), specs, breakout_player)
+    par = make_vec_env("Breakout", 4, EnvRules(max_steps=150), workers=2)
     assert type(par).__name__ == "ParallelAtariVecEnv"
     theirs = _play(par, specs, breakout_player)
     assert sorted(ours) == sorted(theirs) == list(range(7))

@@ -42,6 +42,60 @@ def test_player_imitating_itself_scores_exactly_100(breakout_player):
     assert conf.sum() == res["self"]["steps"] and conf.trace() == conf.sum()
 
 
+def test_majority_baseline_is_a_constant_imitator_scored_like_the_others(breakout_player):
+    """The majority-action baseline equals Algorithm 1's score of an imitator that always predicts
+    the player's most common action on those episodes; its entropy is the player's action entropy."""
+
+    class Constant:
+        n_actions = 4
+
+        def __init__(self, a: int) -> None:
+            self.a = a
+
+        def predict_actions(self, obs):
+            return torch.full((len(obs),), self.a, dtype=torch.int64)
+
+    cond = Condition(name="interpolatory", episodes=4, conditions=((0, 1), (20, 1)), seed=778, max_steps=150)
+    first = evaluate(breakout_player, {"self": PlayerAsImitator(breakout_player)}, "Breakout", cond, n_envs=4)["self"]
+    base = first["majority_baseline"]
+    conf = np.array(first["confusion"])
+    counts = conf.sum(1)
+    assert base["action"] == int(counts.argmax())
+    p = counts[counts > 0] / counts.sum()
+    assert base["player_entropy_bits"] == pytest.approx(float(-(p * np.log2(p)).sum()))
+    const = evaluate(breakout_player, {"c": Constant(base["action"])}, "Breakout", cond, n_envs=3)["c"]
+    assert const["mean"] == pytest.approx(base["mean"]) and const["se2"] == pytest.approx(base["se2"])
+    assert const["majority_baseline"] == base, "the baseline does not depend on the imitators or the envs"
+
+
+def test_report_headline_counts_games_like_the_paper(tmp_path):
+    """The headline under Table III: Combined within ±3 points of the CNN in both conditions, and the
+    Separate VAE more than 2 SE (of the difference) behind both; the paper's own counts are 6 and 8 of 8."""
+    from bc_lightning.report import headline, write_report
+
+    def entry(mean_i, mean_e, se2=0.01):
+        return {c: {"mean": m, "se2": se2, "episodes": 30, "weights": "best"}
+                for c, m in (("interpolatory", mean_i), ("extrapolatory", mean_e))}
+
+    games = {  # game -> model -> (interp, extrap)
+        "Breakout": {"combined": (0.90, 0.80), "cnn": (0.91, 0.82), "separate": (0.60, 0.50)},  # both hold
+        "Pong": {"combined": (0.90, 0.80), "cnn": (0.95, 0.81), "separate": (0.89, 0.70)},  # neither (5 points; sep close)
+        "Qbert": {"combined": (0.70, 0.60), "cnn": (0.72, 0.58), "separate": (0.69, 0.40)},  # within; sep within 2 SE
+    }
+    for g, models in games.items():
+        _write(tmp_path / g / "results.json", {"game": g, "player": {"name": "p"}, "imitators": {
+            m: {"model": m, "checkpoint": f"/x/{g}/{m}.ckpt", "weights": "best", **entry(*v)} for m, v in models.items()}})
+    from bc_lightning.report import collect
+
+    rows, _ = collect(tmp_path)
+    h = headline(rows)
+    assert h["games"] == ["Breakout", "Pong", "Qbert"]
+    assert h["combined_within_3"] == ["Breakout", "Qbert"] and h["separate_behind"] == ["Breakout"]
+    assert len(h["paper_combined_within_3"]) == 6 and len(h["paper_separate_behind"]) == 8
+    text = write_report(tmp_path)[0].read_text()
+    assert "**2 of 3** games (Breakout, Qbert); paper: 6 of 8" in text and "**1 of 3** (Breakout)" in text
+
+
 def test_random_imitator_scores_near_chance(breakout_player):
     """A uniform imitator matches the player 1/n of the time whatever the player's action frequencies."""
     cond = Condition(name="extrapolatory", episodes=12, conditions=((0, 1),), seed=99, max_steps=300)

@@ -144,6 +144,38 @@ def test_label_names_every_knob(overrides, named):
     assert label and named in label, label
 
 
+def test_cpu_budget_sizes_each_game_and_its_label_names_every_cut():
+    """budget=cpu (and experiment=table3_cpu) take each game's sizes from conf/game_budget; Breakout
+    keeps the paper's sizes; generate and evaluate read the same sizes; the label names each cut."""
+    from bc_lightning.paper import protocol_deviations
+
+    with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+        enduro = compose("train", overrides=["game=Enduro", "model=cnn", "budget=cpu"])
+        breakout = compose("train", overrides=["experiment=table3_cpu", "game=Breakout"])
+        pong = compose("train", overrides=["experiment=table3_cpu", "game=Pong", "model=cnn"])
+        gen = compose("generate", overrides=["game=Enduro", "budget=cpu"])
+        ev = compose("evaluate", overrides=["game=Enduro", "budget=cpu"])
+        paper = compose("train", overrides=["game=Enduro"])
+    assert (enduro.data.protocol.trajectories, enduro.epochs, enduro.eval.interpolatory.episodes) == (18, 6, 18)
+    assert gen.data.protocol.trajectories == ev.data.protocol.trajectories == 18
+    assert ev.eval.interpolatory.episodes == ev.eval.extrapolatory.episodes == 18
+    assert enduro.torch_threads == 1 and enduro.trainer.precision == "bf16-mixed"
+    assert enduro.data.protocol.conditions == paper.data.protocol.conditions and enduro.data.split == paper.data.split
+    assert (breakout.data.protocol.trajectories, breakout.epochs, breakout.eval.extrapolatory.episodes) == (300, 20, 300)
+    assert pong.model.lr == 1e-4, "Pong's CNN keeps its Table II override"
+    assert protocol_deviations(enduro)[:5] == [
+        "trajectories 18 (paper 300)", "epochs 6 (paper 20)", "precision bf16-mixed (paper fp32)",
+        "interpolatory episodes 18 (paper 300)", "extrapolatory episodes 18 (paper 300)"]
+    assert protocol_deviations(breakout)[0] == "precision bf16-mixed (paper fp32)"
+    from bc_lightning.games import GAMES
+
+    with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+        for game in GAMES:
+            c = compose("train", overrides=[f"game={game}", "budget=cpu"])
+            assert c.data.protocol.trajectories % 6 == 0 and c.eval.interpolatory.episodes % 6 == 0, game
+            assert c.data.protocol.trajectories >= 18 and c.epochs >= 1, game
+
+
 def test_evaluate_label_names_a_condition_left_out():
     from bc_lightning.paper import protocol_deviations
 
@@ -213,7 +245,7 @@ def test_synthesize_fits_the_prior_on_the_checkpoints_own_training_data(quick_ru
     """No data overrides: the data and cache come from the run folder the checkpoint sits in."""
     from omegaconf import OmegaConf
 
-    import bc_lightning.data.generate as gen
+    import bc_lightning.data.dataset_builder as gen
     from bc_lightning.synthesize import synthesize
 
     run, res = quick_run

@@ -130,6 +130,30 @@ def test_imitator_driver_with_the_player_as_its_own_imitator(breakout_player, tm
     assert want in text and "| Breakout | cnn | best | 100.0" in text
 
 
+@pytest.mark.usefixtures("one_torch_thread")
+def test_a_sampling_clone_drives_the_same_whatever_the_batch_or_global_rng(breakout_player):
+    """A Combined VAE at the controls samples z from (episode seed, step, name) alone: the same
+    episodes, agreement and clone scores with 2 or 3 envs, whatever torch's global RNG holds."""
+    import torch
+
+    from bc_lightning.evaluation.algorithm1 import Condition, ImitatorAsPlayer, evaluate
+    from bc_lightning.models import CombinedVAE
+
+    torch.manual_seed(0)
+    vae = CombinedVAE(4, "Breakout").eval()
+    assert vae.noise_dim > 0
+    cond = Condition(name="interpolatory", episodes=3, conditions=((0, 2), (20, 1)), seed=4242, max_steps=60)
+    runs = []
+    for n_envs, rng_seed in ((3, 1), (2, 99)):
+        torch.manual_seed(rng_seed)
+        r = evaluate(breakout_player, {"vae": vae}, "Breakout", cond, n_envs=n_envs, driver="imitator",
+                     full_games=2)["vae"]
+        runs.append((r["mean"], r["confusion"], r["clone_score"], [e["steps"] for e in r["per_episode"]]))
+    assert runs[0] == runs[1]
+    with pytest.raises(ValueError, match="samples z"):
+        ImitatorAsPlayer(vae, "vae").act(np.zeros((1, 4, 84, 84), np.uint8))
+
+
 def test_protocol_deviation_names_the_imitator_driver():
     from bc_lightning.paper import protocol_deviations
 

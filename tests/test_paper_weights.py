@@ -43,9 +43,10 @@ def paper_model() -> CombinedVAE:
 @pytest.fixture(scope="module")
 def breakout_stacks() -> torch.Tensor:
     """(100, 4, 84, 84) uint8 stacks from random play, a new trajectory after each life loss."""
+    from bc_lightning.env_rules import EnvRules
     from bc_lightning.envs import AtariVecEnv
 
-    env = AtariVecEnv("Breakout", 1, sticky_p=0.0)
+    env = AtariVecEnv("Breakout", 1, EnvRules(sticky_p=0.0))
     rng = np.random.default_rng(3)
     seed = 3
     env.begin(0, seed=seed, n_random=0)

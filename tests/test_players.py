@@ -74,6 +74,58 @@ def test_embedded_player_card_and_play(game, variant):
         assert ours.mean() < rand.mean() + 5.0, (ours, rand)
 
 
+def _card(game: str, variant: str) -> dict:
+    from bc_lightning.players.sources import embedded_path
+
+    return json.loads(embedded_path(game, variant).with_suffix(".json").read_text())
+
+
+FP16 = [(g, v) for g, v in EMBEDDED if _card(g, v).get("weights_dtype") == "float16"]
+
+
+@pytest.mark.parametrize(("game", "variant"), FP16, ids=[f"{g}-{v}" for g, v in FP16])
+def test_fp16_player_selects_the_fp32_actions_on_its_own_dataset(game, variant):
+    """An fp16 player replays the protocol's first 10,000+ observations of its own dataset and
+    selects, at every one, the action its float32 weights selected (the hash the card recorded
+    when both were at hand). Trajectories follow from the actions, so equal hashes mean equal
+    actions throughout."""
+    from bc_lightning.players.half_precision import MIN_OBSERVATIONS, actions_sha256, protocol_actions, weights_dtype
+    from bc_lightning.players.sources import embedded_path
+
+    card = _card(game, variant)
+    check = card["fp16_check"]
+    assert weights_dtype(embedded_path(game, variant)) == "float16"
+    assert check["observations"] >= MIN_OBSERVATIONS and check["agreeing"] == check["observations"]
+    selected, _, n = protocol_actions(load_embedded(game, variant), game, trajectories=check["trajectories"])
+    assert n == check["trajectories"] and len(selected) == check["observations"]
+    assert actions_sha256(selected) == check["fp32_selected_sha256"]
+
+
+def test_embedded_players_fit_the_package_budget():
+    """All embedded players together stay within 64 MB (fp16 where it changes no action)."""
+    total = sum(p.stat().st_size for p in EMBEDDED_DIR.iterdir())
+    assert total <= 64 * 2**20, f"{total / 2**20:.1f} MiB"
+
+
+def test_halving_keeps_shared_weights_shared_and_actions(tmp_path):
+    """fp16 storage: half the bytes, PPO's shared extractor stored once, same greedy actions on
+    real Breakout stacks as the float32 file; the loader computes in float32."""
+    from bc_lightning.players.half_precision import halve_weights, protocol_actions, weights_dtype
+
+    src = EMBEDDED_DIR / "Breakout.zip"
+    dst = tmp_path / "Breakout-half.zip"
+    assert halve_weights(src, dst) > 0
+    assert weights_dtype(src) == "float32" and weights_dtype(dst) == "float16"
+    assert dst.stat().st_size < 0.6 * src.stat().st_size
+    half = load_file(str(dst), "Breakout")
+    assert next(half.policy.net.parameters()).dtype == __import__("torch").float32
+    full = load_file(str(src), "Breakout")
+    selected, seen, n = protocol_actions(full, "Breakout", trajectories=3, observer=half, n_envs=3)
+    assert n == 3 and len(selected) > 100 and np.array_equal(selected, seen)
+    with zipfile.ZipFile(dst) as z:
+        assert "policy.optimizer.pth" not in z.namelist()
+
+
 def test_embedded_variants_select_and_unknown_fails(tmp_path, monkeypatch):
     """player.variant picks <Game>-<variant>.zip; an unknown one fails in one line listing the variants."""
     import shutil
@@ -203,7 +255,7 @@ def test_player_command_trains_resumes_and_reproduces_its_card(tmp_path):
     from hydra import compose, initialize_config_dir
 
     from bc_lightning import conf_dir
-    from bc_lightning.players.train import train_player
+    from bc_lightning.players.ppo_training import train_player
 
     def cfg(*extra):
         with initialize_config_dir(str(conf_dir()), version_base="1.3"):
@@ -241,7 +293,54 @@ def test_player_command_trains_resumes_and_reproduces_its_card(tmp_path):
     card = train_player(cfg("steps=192"))
     assert not marker.exists()
     assert card["steps"] == 192
-    assert [(h["event"], h["steps"]) for h in card["history"]] == [("start", 0), ("end", 128), ("start", 128), ("end", 192)]
+    segments = [(h["event"], h["steps"]) for h in card["history"] if h["event"] != "checkpoint"]
+    assert segments == [("start", 0), ("end", 128), ("start", 128), ("end", 192)]
+    # Each checkpoint is noted with the run's wall time so far, which a snapshot shipped later states.
+    marks = [h for h in card["history"] if h["event"] == "checkpoint"]
+    assert [h["steps"] for h in marks] == [64, 128, 192] and all(h["wall_time_s"] > 0 for h in marks)
+    assert marks[0]["wall_time_s"] <= marks[1]["wall_time_s"] <= marks[2]["wall_time_s"]
 
     again = train_player(cfg("evaluate_only=true"))
     assert again["scores"] == card["scores"] and again["random_score_mean"] == card["random_score_mean"]
+
+
+def test_shipping_a_snapshot_states_its_cost_and_refuses_one_that_does_not_play(tmp_path, monkeypatch):
+    """players.embed: a checkpoint ships with the run's record, its wall time, the training curve
+    and the shipped file's own card; a player below its floor ships only with --keep-failing,
+    labelled so in its card."""
+    from hydra import compose, initialize_config_dir
+
+    from bc_lightning import conf_dir
+    from bc_lightning.players import sources
+    from bc_lightning.players.embed import passes, run_card, ship
+    from bc_lightning.players.ppo_training import train_player
+
+    run = tmp_path / "run"
+    with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+        cfg = compose("train_player", overrides=[
+            "game=Breakout", f"out_dir={run}", "checkpoint_every=64", "ppo.n_envs=2", "ppo.n_steps=32",
+            "ppo.batch_size=32", "ppo.n_epochs=1", "eval_episodes=2", "torch_threads=1", "steps=128",
+            f"hydra.run.dir={run}/logs"])
+    train_player(cfg)
+    (run / "logs" / ".hydra").mkdir(parents=True)
+    from omegaconf import OmegaConf
+
+    (run / "logs" / ".hydra" / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
+    monkeypatch.setattr(sources, "EMBEDDED_DIR", tmp_path / "embedded")
+    (tmp_path / "embedded").mkdir()
+    src, card = run_card(run, "Breakout", 64)
+    assert src.name == "ppo_64_steps.zip" and card["steps"] == 64 and card["seed"] == 0
+    assert card["wall_time_note"] == "recorded with the checkpoint" and card["wall_time_s"] > 0
+    assert card["hyperparameters"]["n_envs"] == 2 and card["history"][0]["event"] == "start"
+    from bc_lightning.players import embed
+
+    monkeypatch.setitem(embed.FLOORS, "Breakout", 1000)  # far above what 64 steps of PPO can reach
+    with pytest.raises(SystemExit, match="does not ship"):
+        ship(src, "Breakout", dict(card), variant="tiny", episodes=2, fp16=False)
+    assert not (tmp_path / "embedded" / "Breakout-tiny.zip").exists()
+    shipped = ship(src, "Breakout", dict(card), variant="tiny", episodes=2, fp16=False, keep_failing=True)
+    assert shipped["plays_its_game"] is False and "floor 1000" in shipped["plays_its_game_note"]
+    assert passes(shipped) == (False, shipped["plays_its_game_note"])
+    on_disk = json.loads((tmp_path / "embedded" / "Breakout-tiny.json").read_text())
+    assert on_disk == shipped and on_disk["weights_dtype"] == "float32" and on_disk["variant"] == "tiny"
+    assert load_embedded("Breakout", variant="tiny").n_actions == 4

@@ -8,6 +8,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from bc_lightning.env_rules import PAPER_RULES, EnvRules
 from bc_lightning.rollout import EpisodeSpec
 
 
@@ -31,9 +32,9 @@ class Protocol:
 
     trajectories: int = 300
     conditions: tuple[tuple[int, int], ...] = ((0, 4), (75, 1), (100, 1))
-    sticky_p: float = 0.25
-    terminal_on_life_loss: bool = True
-    max_steps: int = 27_000
+    sticky_p: float = PAPER_RULES.sticky_p
+    terminal_on_life_loss: bool = PAPER_RULES.terminal_on_life_loss
+    max_steps: int = PAPER_RULES.max_steps
     seed: int = 0
     _cycle: tuple[int, ...] = field(init=False, repr=False, compare=False)
 
@@ -54,6 +55,11 @@ class Protocol:
             max_steps=int(cfg.max_steps),
             seed=int(cfg.seed),
         )
+
+    @property
+    def rules(self) -> EnvRules:
+        """The environment's rules its trajectories are played under."""
+        return EnvRules(self.sticky_p, self.terminal_on_life_loss, self.max_steps)
 
     def random_actions(self, index: int) -> int:
         return self._cycle[index % len(self._cycle)]

@@ -14,7 +14,7 @@ import logging
 import time
 import warnings
 import zlib
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,6 +22,7 @@ import numpy as np
 import torch
 
 from bc_lightning.data.protocol import Protocol
+from bc_lightning.env_rules import PAPER_RULES
 from bc_lightning.envs import make_vec_env
 from bc_lightning.games import n_actions
 from bc_lightning.players.base import Player, check_player_fits
@@ -44,9 +45,9 @@ class Condition:
     episodes: int
     conditions: tuple[tuple[int, int], ...]
     seed: int
-    sticky_p: float = 0.25
-    terminal_on_life_loss: bool = True
-    max_steps: int = 27_000
+    sticky_p: float = PAPER_RULES.sticky_p
+    terminal_on_life_loss: bool = PAPER_RULES.terminal_on_life_loss
+    max_steps: int = PAPER_RULES.max_steps
 
     @classmethod
     def from_config(cls, cfg) -> Condition:
@@ -143,8 +144,7 @@ def evaluate(
     check_seeds(cond, training_seeds, force=force)
     # The VAE imitators predict from a sampled z: each gets its own noise from (episode seed,
     # step, name), so no run setting changes a number and training's RNG is left alone.
-    env = make_vec_env(game, min(n_envs, cond.episodes), workers=workers, sticky_p=cond.sticky_p,
-                      terminal_on_life_loss=cond.terminal_on_life_loss, max_steps=cond.max_steps)
+    env = make_vec_env(game, min(n_envs, cond.episodes), cond.protocol().rules, workers=workers)
     episodes: list[Episode] = []
     t0 = time.time()
     with progress(cond.episodes, f"Algorithm 1 {cond.name}", "episodes") as bar:
@@ -157,6 +157,7 @@ def evaluate(
     wall = time.time() - t0
     env.close()
     episodes.sort(key=lambda e: e.spec.index)
+    baseline = majority_baseline(episodes, na)
     out = {}
     for name in imitators:
         rows, conf = [], np.zeros((na, na), np.int64)
@@ -186,8 +187,33 @@ def evaluate(
             "steps_per_s": round(steps / wall, 1),
             "per_episode": rows,
             "confusion": conf.tolist(),
+            "majority_baseline": baseline,
         }
     return out
+
+
+def majority_baseline(episodes: Sequence[Episode], n: int) -> dict:
+    """What always predicting the player's most common action scores under Algorithm 1.
+
+    The action is the player's most common selected action over these very episodes (so no
+    constant predictor does better), and its accuracy is a mean over episodes (± 2 SE), like the
+    imitators'. Also the player's action distribution here: its share per action and entropy in
+    bits, which says how hard the player is to imitate.
+    """
+    counts = np.zeros(n, np.int64)
+    for ep in episodes:
+        counts += np.bincount(np.asarray(ep.selected, np.int64), minlength=n)
+    m = int(counts.argmax())
+    acc = np.array([np.mean(np.asarray(ep.selected) == m) for ep in episodes if len(ep)])
+    p = counts / max(int(counts.sum()), 1)
+    nz = p[p > 0]
+    return {
+        "action": m,
+        "mean": float(acc.mean()) if len(acc) else float("nan"),
+        "se2": float(2 * acc.std(ddof=1) / np.sqrt(len(acc))) if len(acc) > 1 else float("nan"),
+        "player_action_share": [float(x) for x in p],
+        "player_entropy_bits": float(-(nz * np.log2(nz)).sum()),
+    }
 
 
 def evaluate_imitator_driven(
@@ -231,6 +257,7 @@ def evaluate_imitator_driven(
                        training_seeds=training_seeds, force=force)["player"]
         clone_full = scores(clone)
         res["confusion"] = np.asarray(res["confusion"]).T.tolist()
+        res.pop("majority_baseline")  # of the clone's own actions here: not the player's baseline
         res["clone_score"] = {
             "first_life_mean": res["player_score_mean"],
             "player_first_life_mean": own["player_score_mean"],
@@ -299,10 +326,19 @@ class ImitatorAsPlayer:
         self.name = name
         self.identity = f"imitator-{name}"
         self.n_actions = int(getattr(model, "n_actions", None) or model.hparams["n_actions"])
+        self._observe = imitator_observer(model, name)
+
+    def act_at(self, obs: np.ndarray, keys: np.ndarray) -> np.ndarray:
+        """uint8 (N, 4, 84, 84) and keys int64 (N, 2) -> int64 (N,). A VAE that samples z draws
+        its noise from (episode seed, step, name), exactly as it does when it observes."""
+        return np.asarray(self._observe(np.ascontiguousarray(obs), keys), dtype=np.int64)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """uint8 (N, 4, 84, 84) -> int64 (N,)."""
-        return self.model.predict_actions(torch.from_numpy(np.ascontiguousarray(obs))).cpu().numpy().astype(np.int64)
+        """uint8 (N, 4, 84, 84) -> int64 (N,), for a deterministic imitator only."""
+        if getattr(self.model, "noise_dim", 0):
+            raise ValueError(f"imitator {self.name!r} samples z: drive it with act_at(obs, keys), "
+                             "which derives its noise from the episode and step")
+        return self.act_at(obs, np.full((len(obs), 2), -1, np.int64))
 
 
 class PlayerAsImitator:

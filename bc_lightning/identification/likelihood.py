@@ -17,6 +17,8 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
+from bc_lightning.env_rules import PAPER_RULES
+
 #: Identification is reported at these numbers of observed steps, and at the full trajectory.
 FULL = "full"
 
@@ -49,7 +51,7 @@ def selected_loglik(logp: np.ndarray, selected: np.ndarray) -> np.ndarray:
     return np.asarray(logp, np.float64)[np.arange(len(selected)), np.asarray(selected, np.int64)]
 
 
-def sticky_loglik(logp: np.ndarray, taken: np.ndarray, sticky_p: float = 0.25, *,
+def sticky_loglik(logp: np.ndarray, taken: np.ndarray, sticky_p: float = PAPER_RULES.sticky_p, *,
                   previous_known: bool = False, previous: int | None = None) -> np.ndarray:
     """log(p * 1[a_t = a_{t-1}] + (1 - p) * pi(a_t | s_t)) per step, from taken actions alone.
 

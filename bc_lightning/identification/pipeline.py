@@ -122,14 +122,14 @@ def run_identification(cfg: DictConfig) -> dict:
     from hydra.utils import instantiate
 
     from bc_lightning.data.datamodule import StackDataset
-    from bc_lightning.data.generate import ensure_dataset
+    from bc_lightning.data.dataset_builder import ensure_dataset
     from bc_lightning.evaluate import training_seeds
     from bc_lightning.evaluation.algorithm1 import Condition, check_seeds, evaluate
     from bc_lightning.games import check_game, n_actions
     from bc_lightning.identification import report
     from bc_lightning.models import load_imitator
     from bc_lightning.players.base import check_player_fits
-    from bc_lightning.train import build_datamodule
+    from bc_lightning.data.datamodule_factory import build_datamodule
 
     t_start = time.time()
     game = check_game(cfg.game.name)
@@ -324,8 +324,9 @@ def train_pooled_vae(cfg: DictConfig, ccfgs: list[DictConfig], players: list, ou
     """Fit the Combined VAE (``identify.pooled_model``) on all players' training splits pooled."""
     import lightning as L
 
+    from bc_lightning.data.datamodule_factory import build_datamodule
     from bc_lightning.identification.pooled import PooledDataModule
-    from bc_lightning.train import build_datamodule, fit
+    from bc_lightning.train import fit
 
     run = out_dir / "pooled_vae"
     best = run / "pooled.json"

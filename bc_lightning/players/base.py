@@ -31,6 +31,17 @@ class Player(Protocol):
         ...
 
 
+def act_keyed(player: Player, obs: np.ndarray, keys: np.ndarray) -> np.ndarray:
+    """The player's actions, given each row's key int64 (N, 2): (episode seed, step), -1 when idle.
+
+    A player that samples (a VAE clone at the controls) defines ``act_at(obs, keys)`` and draws
+    its randomness from the keys alone, so its play does not depend on the batch, the slot or any
+    global RNG. Every other player ignores the keys.
+    """
+    act_at = getattr(player, "act_at", None)
+    return act_at(obs, keys) if act_at is not None else player.act(obs)
+
+
 class RandomPlayer:
     """Uniformly random actions from a seeded generator: the baseline a real player must beat."""
 

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from bc_lightning.env_rules import PAPER_RULES
 from bc_lightning.envs import check_sticky_p, make_sb3_vec_env
-from bc_lightning.players.base import Player
+from bc_lightning.players.base import Player, act_keyed
 
 
 def play_games(
-    player: Player, game: str, *, episodes: int = 10, seed: int = 10_000, max_steps: int = 27_000,
+    player: Player, game: str, *, episodes: int = 10, seed: int = 10_000, max_steps: int = PAPER_RULES.max_steps,
     sticky_p: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Play ``episodes`` full games in parallel; return their raw scores, float64 (episodes,), and
@@ -33,9 +34,11 @@ def play_games(
     counts = np.zeros(player.n_actions, dtype=np.int64)
     rngs = [np.random.default_rng([seed, i]) for i in range(episodes)]
     prev = np.full(episodes, -1, dtype=np.int64)
-    for _ in range(max_steps):
+    for t in range(max_steps):
         playing = np.isnan(scores)
-        selected = np.asarray(player.act(obs.transpose(0, 3, 1, 2)), dtype=np.int64)
+        # Game i is seeded seed + i; a player that samples draws from (that seed, step) alone.
+        keys = np.where(playing[:, None], np.stack([seed + np.arange(episodes), np.full(episodes, t)], 1), -1)
+        selected = np.asarray(act_keyed(player, obs.transpose(0, 3, 1, 2), keys), dtype=np.int64)
         counts += np.bincount(selected[playing], minlength=player.n_actions)
         taken = selected.copy()
         if sticky_p > 0:
@@ -55,7 +58,7 @@ def play_games(
 
 
 def score_player(
-    player: Player, game: str, *, episodes: int = 10, seed: int = 10_000, max_steps: int = 27_000,
+    player: Player, game: str, *, episodes: int = 10, seed: int = 10_000, max_steps: int = PAPER_RULES.max_steps,
     sticky_p: float = 0.0,
 ) -> np.ndarray:
     """The raw full-game scores of :func:`play_games`, float64 (episodes,)."""

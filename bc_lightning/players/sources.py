@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import logging
 import os
+import re
 from pathlib import Path
 
 from bc_lightning.games import check_game
@@ -33,7 +34,9 @@ def embedded_games() -> list[str]:
 def embedded_variants(game: str) -> list[str]:
     """The embedded players of ``game``: ``default`` (``<Game>.zip``), then each ``<Game>-<variant>.zip``."""
     default = ["default"] if (EMBEDDED_DIR / f"{game}.zip").is_file() else []
-    return default + sorted(p.stem[len(game) + 1:] for p in EMBEDDED_DIR.glob(f"{game}-*.zip"))
+    # Natural order: ppo-s1-50k before ppo-s1-100k.
+    key = (lambda v: [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", v)])
+    return default + sorted((p.stem[len(game) + 1:] for p in EMBEDDED_DIR.glob(f"{game}-*.zip")), key=key)
 
 
 def embedded_path(game: str, variant: str | None = None) -> Path:

@@ -15,6 +15,7 @@ import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 
+from bc_lightning.env_rules import PAPER_RULES
 from bc_lightning.envs import make_sb3_vec_env
 from bc_lightning.games import check_game, n_actions
 from bc_lightning.players.base import PlayerLoadError, RandomPlayer
@@ -99,7 +100,8 @@ def load_checkpoint_weights(model: PPO, path: Path) -> None:
                               "Resume with the command that started the training, or use a fresh out_dir.") from None
 
 
-def evaluate_card(zip_path: Path, game: str, episodes: int, seed: int, sticky_p: float = 0.25) -> dict:
+def evaluate_card(zip_path: Path, game: str, episodes: int, seed: int,
+                  sticky_p: float = PAPER_RULES.sticky_p) -> dict:
     """Score the player and a random player on the same seeds (full games, raw reward), the
     player's action distribution over those games, and its score with the protocol's sticky
     actions (``sticky_p``, as the environment factory applies them) beside the score without."""
@@ -182,6 +184,19 @@ def train_player(cfg) -> dict:
         def _on_rollout_end(self) -> None:
             wall_file.write_text(str(prior_wall + time.time() - t0))
 
+    class _RecordedCheckpoint(CheckpointCallback):
+        """SB3's checkpoints, each also noted in the history with the run's wall time so far, so a
+        snapshot shipped later (a ladder rung, a player cut at 1M steps) states its cost."""
+
+        def _on_step(self) -> bool:
+            saving = self.n_calls % self.save_freq == 0
+            ok = super()._on_step()
+            if saving:
+                _append_jsonl(history_file, {"event": "checkpoint", "steps": int(self.num_timesteps),
+                                             "time": time.strftime("%Y-%m-%d %H:%M:%S"),
+                                             "wall_time_s": round(prior_wall + time.time() - t0, 1)})
+            return ok
+
     # Each invocation (first run or resume) is one training segment; the card lists them all, so
     # a player trained over several sessions says exactly how it was made.
     history_file = out / "history.jsonl"
@@ -194,7 +209,7 @@ def train_player(cfg) -> dict:
             total_timesteps=remaining,
             reset_num_timesteps=resume is None,
             callback=[
-                CheckpointCallback(max(cfg.checkpoint_every // ppo.n_envs, 1), str(ckpt_dir), name_prefix="ppo"),
+                _RecordedCheckpoint(max(cfg.checkpoint_every // ppo.n_envs, 1), str(ckpt_dir), name_prefix="ppo"),
                 _Progress(cfg.log_every),
                 _Wall(),
             ],

@@ -181,10 +181,8 @@ def ensure_dataset(
             env = make_vec_env(
                 game,
                 min(n_envs, len(todo)),
+                protocol.rules,
                 workers=workers,
-                sticky_p=protocol.sticky_p,
-                terminal_on_life_loss=protocol.terminal_on_life_loss,
-                max_steps=protocol.max_steps,
             )
             log.info("generating %d trajectories of %s with %s into %s", len(todo), game, player.name, root)
             with progress(len(todo), f"generating {game}", "trajectories") as bar:

@@ -1,0 +1,37 @@
+"""The environment's rules under the paper's protocol, in one place (SPEC section 1).
+
+Every lockstep environment, dataset protocol and Algorithm-1 condition takes its sticky-action
+probability, life-loss rule and step cap from an :class:`EnvRules`; their defaults are
+:data:`PAPER_RULES`, and :mod:`bc_lightning.paper` compares runs against the same object.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+
+@dataclass(frozen=True)
+class EnvRules:
+    """How an episode is played and cut.
+
+    ``sticky_p``: the probability that the previous *taken* action is taken again instead of the
+    selected one (0 disables sticky actions). ``terminal_on_life_loss``: an episode ends at the
+    first life lost. ``max_steps``: the cap on recorded agent steps per episode.
+    """
+
+    sticky_p: float = 0.25
+    terminal_on_life_loss: bool = True
+    max_steps: int = 27_000
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= float(self.sticky_p) < 1.0:
+            raise ValueError(f"sticky_p must be in [0, 1), got {self.sticky_p}")
+        if int(self.max_steps) < 1:
+            raise ValueError(f"max_steps must be >= 1, got {self.max_steps}")
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+#: The paper's rules: sticky actions p = 0.25, terminal on life loss, 27,000 steps at most.
+PAPER_RULES = EnvRules()

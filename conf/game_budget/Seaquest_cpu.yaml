@@ -1,0 +1,15 @@
+# @package _global_
+# Seaquest on a 2-core CPU (budget=cpu). Sized from the paper's Table I: about 570 stacks per
+# trajectory. Training, at about 12 ms per training stack and epoch for the Combined VAE + CNN
+# lane (measured on Pong, bf16, one thread), is held to about 60 min: train stacks x epochs
+# <= 290k. Evaluation, at about 200 steps/s, to about 10 min: episodes x 570 <= 60k per condition.
+# Trajectories cut from 300 to 30 (about 13.6k train stacks); epochs stay 20.
+data:
+  protocol:
+    trajectories: 30     # paper 300; a multiple of 6 keeps the 4:1:1 start mix
+epochs: 20               # paper 20
+eval:
+  interpolatory:
+    episodes: 102       # paper 300; a multiple of 6 keeps the 4:1:1 start mix
+  extrapolatory:
+    episodes: 102       # paper 300

@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# One Table III row on a 2-core CPU: results/run_table3_cpu.sh <Game>
+#
+# The game's reduced protocol is conf/game_budget/<Game>_cpu.yaml (budget=cpu; Breakout has none
+# and runs the paper's full protocol): generate the dataset, train the three imitators in two
+# lanes (Combined VAE then CNN, and the Separate VAE), one torch thread each with bf16 autocast,
+# then evaluate all three together on the same episodes from their best-validation checkpoints,
+# and write the report. Every results.json label names each departure from the paper.
+#
+# Every step resumes: re-run the script after a kill (a finished training is not repeated).
+set -euo pipefail
+game=${1:?usage: results/run_table3_cpu.sh <Game>}
+out=${OUT:-outputs/table3_cpu/$game}
+common="game=$game budget=cpu"
+python -m bc_lightning.generate $common
+train() {  # model
+  local m=$1 resume=""
+  [ -f "$out/$m/results.json" ] && { echo "done: $out/$m"; return 0; }
+  [ -f "$out/$m/checkpoints/last.ckpt" ] && resume="ckpt_path=last"
+  python -m bc_lightning.train model=$m $common callbacks.progress_bar=null callbacks.algorithm1=null $resume \
+    hydra.run.dir=$out/$m
+}
+( train combined && train cnn ) &
+lane=$!
+train separate
+wait $lane
+# WHICH=last evaluates the end of training instead of the best-validation checkpoint.
+ckpt() { python -c 'import json, sys; print(json.load(open(sys.argv[1]))["checkpoints"][sys.argv[2]])' "$out/$1/results.json" "${WHICH:-best}"; }
+[ -f "$out/evaluate/results.json" ] || python -m bc_lightning.evaluate $common \
+  checkpoints=[$(ckpt combined),$(ckpt cnn),$(ckpt separate)] hydra.run.dir=$out/evaluate
+python -m bc_lightning.report $out
