@@ -9,6 +9,7 @@ defaults:
   - _self_
   - budget: paper        # cpu: the episodes (and data) of each game's reduced protocol (conf/game_budget)
   - optional game_budget: ${game}_${budget}
+  - optional experiment: null   # e.g. quick: its data and evaluation sizes
 
 checkpoints: []                  # imitator checkpoints of any of the three models
 conditions: [interpolatory, extrapolatory]

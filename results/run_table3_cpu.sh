@@ -5,13 +5,13 @@
 # and runs the paper's full protocol): generate the dataset, train the three imitators in two
 # lanes (Combined VAE then CNN, and the Separate VAE), one torch thread each with bf16 autocast,
 # then evaluate all three together on the same episodes from their best-validation checkpoints,
-# and write the report. Every results.json label names each departure from the paper.
+# let each clone play (its own game score beside the player's), and write the report. Every results.json label names each departure from the paper.
 #
 # Every step resumes: re-run the script after a kill (a finished training is not repeated).
 set -euo pipefail
 game=${1:?usage: results/run_table3_cpu.sh <Game>}
 out=${OUT:-outputs/table3_cpu/$game}
-common="game=$game budget=cpu"
+common="game=$game budget=cpu ${EXTRA:-}"   # EXTRA: more overrides for every step (a smoke run: EXTRA=experiment=quick)
 python -m bc_lightning.generate $common
 train() {  # model
   local m=$1 resume=""
@@ -28,4 +28,9 @@ wait $lane
 ckpt() { python -c 'import json, sys; print(json.load(open(sys.argv[1]))["checkpoints"][sys.argv[2]])' "$out/$1/results.json" "${WHICH:-best}"; }
 [ -f "$out/evaluate/results.json" ] || python -m bc_lightning.evaluate $common \
   checkpoints=[$(ckpt combined),$(ckpt cnn),$(ckpt separate)] hydra.run.dir=$out/evaluate
+# The clones at the controls (eval.driver=imitator): each clone's own score beside the player's on the
+# same seeds, to the first life loss (CLONE_EPISODES interpolatory episodes) and over full games.
+[ -f "$out/clone_drives/results.json" ] || python -m bc_lightning.evaluate $common eval.driver=imitator \
+  conditions=[interpolatory] eval.interpolatory.episodes=${CLONE_EPISODES:-12} eval.full_games=${FULL_GAMES:-5} \
+  checkpoints=[$(ckpt combined),$(ckpt cnn),$(ckpt separate)] hydra.run.dir=$out/clone_drives
 python -m bc_lightning.report $out

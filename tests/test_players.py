@@ -65,8 +65,10 @@ def test_embedded_player_card_and_play(game, variant):
 
     player = load_embedded(game, variant=variant)
     assert player.n_actions == {"Breakout": 4, "Pong": 6}.get(game, player.n_actions)
-    ours = score_player(player, game, episodes=4, seed=123, max_steps=1200)
-    rand = score_player(RandomPlayer(player.n_actions, 123), game, episodes=4, seed=123, max_steps=1200)
+    # Enduro scores only as the race goes on (a game is one day, about 3,300 steps): two whole games.
+    episodes, steps = {"Enduro": (2, 3400)}.get(game, (4, 1200))
+    ours = score_player(player, game, episodes=episodes, seed=123, max_steps=steps)
+    rand = score_player(RandomPlayer(player.n_actions, 123), game, episodes=episodes, seed=123, max_steps=steps)
     margin = min(5.0, (card["score_mean"] - card["random_score_mean"]) / 2)
     if gap > 0:
         assert ours.mean() > rand.mean() + margin, (ours, rand)

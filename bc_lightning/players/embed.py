@@ -149,24 +149,28 @@ def ship(src: Path, game: str, card: dict, *, variant: str | None = None, episod
             log.warning("fp16 changes %d of %d actions: %s ships in fp32",
                         check["observations"] - check["agreeing"], check["observations"], dst.name)
     card["weights_dtype"] = "float16" if chosen is tmp16 else "float32"
-    chosen.replace(dst)
-    for t in (tmp32, tmp16):
-        t.unlink(missing_ok=True)
-    if variant not in (None, "", "default"):
-        card["variant"] = variant
-    card.update(file=dst.name, file_bytes=dst.stat().st_size)
-    card.update(evaluate_card(dst, game, episodes, seed))
-    ok, why = passes(card)
-    card["plays_its_game"] = ok
-    if not ok:
-        card["plays_its_game_note"] = why
-        if not keep_failing:
-            dst.unlink()
-            raise SystemExit(f"{game} {variant or 'default'} does not ship: {why}. Train it further, or pass "
-                             "--keep-failing to ship it labelled as failing (a ladder rung at random level).")
-    tmp = dst.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(card, indent=2) + "\n")
-    tmp.replace(dst.with_suffix(".json"))
+    # The file is scored where it is; only a player that ships, with its card written, appears
+    # under its embedded name (the zip first, then the card, each by an atomic rename).
+    other = tmp32 if chosen is tmp16 else tmp16
+    other.unlink(missing_ok=True)
+    try:
+        if variant not in (None, "", "default"):
+            card["variant"] = variant
+        card.update(file=dst.name, file_bytes=chosen.stat().st_size)
+        card.update(evaluate_card(chosen, game, episodes, seed))
+        ok, why = passes(card)
+        card["plays_its_game"] = ok
+        if not ok:
+            card["plays_its_game_note"] = why
+            if not keep_failing:
+                raise SystemExit(f"{game} {variant or 'default'} does not ship: {why}. Train it further, or pass "
+                                 "--keep-failing to ship it labelled as failing.")
+        tmp = dst.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(card, indent=2) + "\n")
+        chosen.replace(dst)
+        tmp.replace(dst.with_suffix(".json"))
+    finally:
+        chosen.unlink(missing_ok=True)
     return card
 
 
