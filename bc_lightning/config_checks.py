@@ -19,6 +19,8 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
+from bc_lightning.env_rules import PAPER_RULES
+
 #: Exit code of an error the project expects (a bad value, a bad file), as argparse uses.
 USER_ERROR_EXIT = 2
 #: Exit code after Ctrl-C (128 + SIGINT), as shells report it.
@@ -125,7 +127,7 @@ def check_protocol(cfg: DictConfig, key: str, count: str, unit: str) -> None:
     check_conditions(cfg, f"{key}.conditions")
     check_float(cfg, f"{key}.sticky_p", 0.0, 1.0, hi_open=True, hint=" (the paper's 0.25)")
     check_bool(cfg, f"{key}.terminal_on_life_loss")
-    check_int(cfg, f"{key}.max_steps", 1, hint=f" (recorded steps per {unit}; the paper caps at 27000)")
+    check_int(cfg, f"{key}.max_steps", 1, hint=f" (recorded steps per {unit}; the paper caps at {PAPER_RULES.max_steps})")
     check_int(cfg, f"{key}.seed", 0)
 
 

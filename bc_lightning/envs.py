@@ -19,6 +19,7 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 from functools import partial
+from typing import Protocol, runtime_checkable
 
 import ale_py
 import gymnasium as gym
@@ -130,6 +131,32 @@ class StepResult:
     lives: np.ndarray
     done: np.ndarray
     truncated: np.ndarray
+
+
+@runtime_checkable
+class LockstepEnv(Protocol):
+    """What :func:`make_vec_env` returns and :func:`~bc_lightning.rollout.rollout` plays: the
+    in-process :class:`AtariVecEnv` and the worker-process
+    :class:`~bc_lightning.envs_workers.ParallelAtariVecEnv` alike.
+
+    ``obs`` uint8 (n_envs, 4, 84, 84): each slot's next observation; ``active`` bool (n_envs,):
+    the slots playing a trajectory.
+    """
+
+    game: str
+    n_envs: int
+    n_actions: int
+    rules: EnvRules
+    obs: np.ndarray
+    active: np.ndarray
+
+    def begin(self, i: int, seed: int, n_random: int = 0) -> None: ...
+
+    def wait(self) -> None: ...
+
+    def step(self, selected: np.ndarray) -> StepResult: ...
+
+    def close(self) -> None: ...
 
 
 class AtariVecEnv:
@@ -275,7 +302,7 @@ def make_vec_env(
     rules: EnvRules = PAPER_RULES,
     *,
     workers: int = 0,
-) -> AtariVecEnv:
+) -> LockstepEnv:
     """The lockstep env that generation and evaluation use: in-process, or over worker processes.
 
     ``workers=0`` plays all slots in this process. ``workers=W > 0`` spreads the slots over W

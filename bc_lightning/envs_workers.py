@@ -120,6 +120,7 @@ class ParallelAtariVecEnv:
         workers: int = 2,
     ) -> None:
         check_sticky_p(rules.sticky_p)
+        self.rules = rules
         self.game = game
         self.n_envs = n_envs
         self.n_actions = n_actions(game)

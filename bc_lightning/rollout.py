@@ -1,6 +1,6 @@
 """The lockstep rollout loop shared by data generation and Algorithm-1 evaluation.
 
-Many slots of an :class:`~bc_lightning.envs.AtariVecEnv` play episodes side by side. At every
+Many slots of a :class:`~bc_lightning.envs.LockstepEnv` play episodes side by side. At every
 step the player is called once on the whole batch of observations (one forward pass), and so is
 every observer (for evaluation: each imitator). When a slot's episode ends, the next pending
 episode starts in it, so the batch stays full until the queue runs dry.
@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bc_lightning.envs import AtariVecEnv
+from bc_lightning.envs import LockstepEnv
 from bc_lightning.players.base import Player, act_keyed
 
 log = logging.getLogger(__name__)
@@ -74,7 +74,7 @@ class Episode:
 
 
 def rollout(
-    env: AtariVecEnv,
+    env: LockstepEnv,
     player: Player,
     specs: Sequence[EpisodeSpec],
     on_end: Callable[[Episode], None],

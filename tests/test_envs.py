@@ -286,3 +286,44 @@ def test_a_kill_during_worker_start_up_leaves_nothing_behind():
     assert "started" not in out, "the kill came after start-up: the test proves nothing"
     assert set(glob.glob("/dev/shm/bc_lightning_obs_*")) - before == set()
     assert "Traceback" not in err and "BrokenPipeError" not in err, err
+
+
+def test_one_set_of_env_rules_and_one_lockstep_interface():
+    """The sticky p, life-loss rule and step cap live in one EnvRules: the data protocol, the
+    evaluation conditions, both lockstep envs and the paper's protocol read the same object, and
+    the step cap is written in one place. make_vec_env returns a LockstepEnv either way."""
+    from pathlib import Path
+
+    from bc_lightning.data.protocol import Protocol
+    from bc_lightning.env_rules import PAPER_RULES
+    from bc_lightning.envs import LockstepEnv
+    from bc_lightning.evaluation.algorithm1 import Condition
+    from bc_lightning.paper import PROTOCOL
+
+    assert Protocol().rules == PAPER_RULES == EnvRules(0.25, True, 27_000)
+    assert Condition(name="x", episodes=1, conditions=((0, 1),), seed=0).protocol().rules == PAPER_RULES
+    assert {k: PROTOCOL[k] for k in ("sticky_p", "terminal_on_life_loss", "max_steps")} == PAPER_RULES.as_dict()
+    rules = EnvRules(sticky_p=0.0, max_steps=50)
+    for workers in (0, 1):
+        env = make_vec_env("Breakout", 1, rules, workers=workers)
+        try:
+            assert isinstance(env, LockstepEnv) and env.rules == rules
+        finally:
+            env.close()
+    package = Path(__file__).resolve().parents[1] / "bc_lightning"
+    holders = [p.name for p in package.rglob("*.py") if "27_000" in p.read_text() or "27000" in p.read_text()]
+    assert holders == ["env_rules.py"], holders
+    with pytest.raises(ValueError, match="sticky_p"):
+        EnvRules(sticky_p=1.0)
+
+
+def test_module_names_say_their_role():
+    """The entry points (train, generate, evaluate) no longer share a name with a library module."""
+    from pathlib import Path
+
+    package = Path(__file__).resolve().parents[1] / "bc_lightning"
+    for entry in ("train.py", "generate.py"):
+        assert [p.relative_to(package).as_posix() for p in package.rglob(entry)] == [entry]
+    assert (package / "players" / "ppo_training.py").is_file() and (package / "data" / "dataset_builder.py").is_file()
+    assert (package / "data" / "datamodule_factory.py").is_file()
+    assert "def build_datamodule" not in (package / "train.py").read_text()
