@@ -20,6 +20,7 @@ from bc_lightning.config_checks import ConfigError, cli_errors, run_cli
 from bc_lightning.games import GAMES, action_labels
 from bc_lightning.models import MODELS
 from bc_lightning.paper import TABLE1, TABLE3
+from bc_lightning.players.score import entropy_bits
 
 log = logging.getLogger(__name__)
 
@@ -184,9 +185,8 @@ def _baseline(v: dict, c: str) -> dict:
         if not counts.sum():
             return {}
         p = counts / counts.sum()
-        nz = p[p > 0]
         out = {f"{c}_majority_mean": 100 * float(p.max()), f"{c}_majority_pooled": True,
-               f"{c}_player_entropy_bits": float(-(nz * np.log2(nz)).sum()), f"{c}_majority_action": int(p.argmax())}
+               f"{c}_player_entropy_bits": entropy_bits(counts), f"{c}_majority_action": int(p.argmax())}
     else:
         return {}
     labels = v.get("actions")

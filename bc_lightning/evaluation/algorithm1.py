@@ -26,6 +26,7 @@ from bc_lightning.env_rules import PAPER_RULES
 from bc_lightning.envs import make_vec_env
 from bc_lightning.games import n_actions
 from bc_lightning.players.base import Player, check_player_fits
+from bc_lightning.players.score import entropy_bits
 from bc_lightning.progress import progress
 from bc_lightning.rollout import Episode, rollout
 
@@ -206,13 +207,12 @@ def majority_baseline(episodes: Sequence[Episode], n: int) -> dict:
     m = int(counts.argmax())
     acc = np.array([np.mean(np.asarray(ep.selected) == m) for ep in episodes if len(ep)])
     p = counts / max(int(counts.sum()), 1)
-    nz = p[p > 0]
     return {
         "action": m,
         "mean": float(acc.mean()) if len(acc) else float("nan"),
         "se2": float(2 * acc.std(ddof=1) / np.sqrt(len(acc))) if len(acc) > 1 else float("nan"),
         "player_action_share": [float(x) for x in p],
-        "player_entropy_bits": float(-(nz * np.log2(nz)).sum()),
+        "player_entropy_bits": entropy_bits(counts),
     }
 
 

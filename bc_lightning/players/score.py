@@ -65,13 +65,19 @@ def score_player(
     return play_games(player, game, episodes=episodes, seed=seed, max_steps=max_steps, sticky_p=sticky_p)[0]
 
 
+def entropy_bits(counts: np.ndarray) -> float:
+    """Entropy in bits of the distribution given by action counts (any non-negative numbers)."""
+    counts = np.asarray(counts, float)
+    p = counts[counts > 0] / max(float(counts.sum()), 1e-300)
+    return float(-(p * np.log2(p)).sum())
+
+
 def action_distribution(counts: np.ndarray, labels: list[str]) -> dict:
     """Share of each action (by name), entropy in bits and the majority action's share."""
     p = counts / max(int(counts.sum()), 1)
-    nz = p[p > 0]
     return {
         "action_share": {label: float(s) for label, s in zip(labels, p)},
-        "action_entropy_bits": float(-(nz * np.log2(nz)).sum()),
+        "action_entropy_bits": entropy_bits(counts),
         "majority_action": labels[int(p.argmax())],
         "majority_action_share": float(p.max()),
         "action_steps": int(counts.sum()),
