@@ -415,6 +415,11 @@ def check_player_training(cfg: DictConfig) -> None:
     check_int(cfg, "seed", 0)
     check_int(cfg, "eval_seed", 0)
     check_int(cfg, "torch_threads", 1, none_ok=True)
+    check_int(cfg, "stop_at", 1, none_ok=True)
+    stop = cfg.get("stop_at")
+    if stop is not None and int(stop) % int(cfg.checkpoint_every):
+        raise ConfigError(f"stop_at={stop} is invalid: it must be a multiple of checkpoint_every="
+                          f"{cfg.checkpoint_every}, so the segment ends on a checkpoint to ship or resume from.")
     check_bool(cfg, "evaluate_only")
     for key in ("ppo.learning_rate", "ppo.clip_range"):
         check_float(cfg, key, 0.0, lo_open=True)

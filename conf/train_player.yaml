@@ -3,7 +3,9 @@ defaults:
   - game: Breakout
   - _self_
 
-steps: 1000000          # agent steps (SB3 timesteps over all envs)
+steps: 1000000          # agent steps (SB3 timesteps over all envs); the lr and clip schedules decay over them
+stop_at: null           # end this segment at N steps (a multiple of checkpoint_every), keeping the schedule
+                        # of `steps`: a snapshot to ship now, and the same command without it goes on to `steps`
 seed: 0
 out_dir: players_out/${game.name}
 checkpoint_every: 100000

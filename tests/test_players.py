@@ -306,6 +306,37 @@ def test_player_command_trains_resumes_and_reproduces_its_card(tmp_path):
     assert again["scores"] == card["scores"] and again["random_score_mean"] == card["random_score_mean"]
 
 
+def test_stop_at_ends_a_segment_on_a_checkpoint_and_keeps_the_full_schedule(tmp_path):
+    """stop_at: the segment ends on its checkpoint with no final zip (so the run is not "done"),
+    the learning rate there is the one of the full `steps` schedule, and the same command without
+    stop_at resumes to the end."""
+    from hydra import compose, initialize_config_dir
+
+    from bc_lightning import conf_dir
+    from bc_lightning.players.ppo_training import train_player
+    from bc_lightning.players.sb3_zip import read_member_weights
+
+    def cfg(*extra):
+        with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+            return compose("train_player", overrides=[
+                "game=Breakout", f"out_dir={tmp_path}", "checkpoint_every=64", "ppo.n_envs=2", "ppo.n_steps=32",
+                "ppo.batch_size=32", "ppo.n_epochs=1", "eval_episodes=1", "torch_threads=1", "steps=256", *extra])
+
+    out = train_player(cfg("stop_at=128"))
+    assert out["stopped_at"] == 128 and out["steps"] == 128 and out["schedule_steps"] == 256
+    assert not (tmp_path / "Breakout.zip").exists()
+    assert sorted(p.name for p in (tmp_path / "checkpoints").iterdir()) == ["ppo_128_steps.zip", "ppo_64_steps.zip"]
+    # The last update before 128 steps ran at progress 1 - 64/256 of the 256-step schedule (lin_2.5e-4),
+    # not of a 128-step one (which would give 1 - 64/128).
+    opt = read_member_weights(tmp_path / "checkpoints" / "ppo_128_steps.zip", "policy.optimizer.pth")
+    assert opt["param_groups"][0]["lr"] == pytest.approx(2.5e-4 * (1 - 64 / 256))
+    assert train_player(cfg("stop_at=128"))["steps"] == 128  # already there: nothing more is trained
+    card = train_player(cfg())
+    assert card["steps"] == 256 and (tmp_path / "Breakout.zip").is_file()
+    segments = [(h["event"], h["steps"]) for h in card["history"] if h["event"] != "checkpoint"]
+    assert segments == [("start", 0), ("end", 128), ("start", 128), ("end", 128), ("start", 128), ("end", 256)]
+
+
 def test_shipping_a_snapshot_states_its_cost_and_refuses_one_that_does_not_play(tmp_path, monkeypatch):
     """players.embed: a checkpoint ships with the run's record, its wall time, the training curve
     and the shipped file's own card; a player below its floor ships only with --keep-failing,

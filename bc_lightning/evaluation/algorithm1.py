@@ -17,6 +17,7 @@ import zlib
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -129,13 +130,13 @@ def evaluate(
     counts, rows = player's selected action, columns = imitator's).
 
     ``driver="imitator"`` (``eval.driver``): each imitator plays instead, see
-    :func:`evaluate_imitator_driven`.
+    :func:`_evaluate_imitator_driven`.
     """
     if driver not in ("player", "imitator"):
         raise ValueError(f"eval.driver must be 'player' or 'imitator', got {driver!r}")
     if driver == "imitator":
-        return evaluate_imitator_driven(player, imitators, game, cond, n_envs=n_envs, workers=workers,
-                                        training_seeds=training_seeds, force=force, full_games=full_games)
+        return _evaluate_imitator_driven(player, imitators, game, cond, full_games, n_envs=n_envs,
+                                         workers=workers, training_seeds=training_seeds, force=force)
     na = n_actions(game)
     check_player_fits(player, game, na)
     for name, m in imitators.items():
@@ -216,18 +217,8 @@ def majority_baseline(episodes: Sequence[Episode], n: int) -> dict:
     }
 
 
-def evaluate_imitator_driven(
-    player: Player,
-    imitators: Mapping[str, torch.nn.Module],
-    game: str,
-    cond: Condition,
-    *,
-    n_envs: int = 16,
-    workers: int = 0,
-    training_seeds: Iterable[int] = (),
-    force: bool = False,
-    full_games: int = 10,
-) -> dict[str, dict]:
+def _evaluate_imitator_driven(player: Player, imitators: Mapping[str, torch.nn.Module], game: str,
+                              cond: Condition, full_games: int, **run: Any) -> dict[str, dict]:
     """Algorithm 1 with the imitator at the controls (``eval.driver=imitator``).
 
     Each imitator plays the condition's episodes (same seeds and sticky draws as the player's,
@@ -245,16 +236,15 @@ def evaluate_imitator_driven(
 
     if "player" in imitators:
         raise ValueError("an imitator may not be named 'player' when the imitator drives: rename it")
-    own = evaluate(player, {"player": PlayerAsImitator(player)}, game, cond, n_envs=n_envs, workers=workers,
-                   training_seeds=training_seeds, force=force)["player"]
+    # ``run``: evaluate's n_envs, workers, training_seeds and force, passed on unchanged.
+    own = evaluate(player, {"player": PlayerAsImitator(player)}, game, cond, **run)["player"]
     scores = (lambda p: score_player(p, game, episodes=full_games, seed=cond.seed, max_steps=cond.max_steps)
               if full_games else np.array([np.nan]))
     player_full = scores(player)
     out = {}
     for name, m in imitators.items():
         clone = ImitatorAsPlayer(m, name=name)
-        res = evaluate(clone, {"player": PlayerAsImitator(player)}, game, cond, n_envs=n_envs, workers=workers,
-                       training_seeds=training_seeds, force=force)["player"]
+        res = evaluate(clone, {"player": PlayerAsImitator(player)}, game, cond, **run)["player"]
         clone_full = scores(clone)
         res["confusion"] = np.asarray(res["confusion"]).T.tolist()
         res.pop("majority_baseline")  # of the clone's own actions here: not the player's baseline

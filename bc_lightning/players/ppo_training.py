@@ -177,6 +177,14 @@ def train_player(cfg) -> dict:
         load_checkpoint_weights(model, resume)
         prior_wall = float(wall_file.read_text()) if wall_file.is_file() else 0.0
 
+    class _StopAt(BaseCallback):
+        """Ends the segment at ``stop_at`` steps. The schedules keep decaying over ``steps``: SB3's
+        progress is counted against the full budget, which only stopping early (not a smaller
+        ``total_timesteps``) leaves untouched."""
+
+        def _on_step(self) -> bool:
+            return self.num_timesteps < stop_at
+
     class _Wall(BaseCallback):
         def _on_step(self) -> bool:
             return True
@@ -204,7 +212,8 @@ def train_player(cfg) -> dict:
     _append_jsonl(history_file, {"event": "start", "command": _command(), "steps": int(model.num_timesteps),
                                  "time": time.strftime("%Y-%m-%d %H:%M:%S")})
     remaining = int(cfg.steps) - model.num_timesteps
-    if remaining > 0:
+    stop_at = int(cfg.stop_at) if cfg.get("stop_at") is not None and int(cfg.stop_at) < int(cfg.steps) else None
+    if remaining > 0 and (stop_at is None or model.num_timesteps < stop_at):
         model.learn(
             total_timesteps=remaining,
             reset_num_timesteps=resume is None,
@@ -212,12 +221,22 @@ def train_player(cfg) -> dict:
                 _RecordedCheckpoint(max(cfg.checkpoint_every // ppo.n_envs, 1), str(ckpt_dir), name_prefix="ppo"),
                 _Progress(cfg.log_every),
                 _Wall(),
+                *([_StopAt()] if stop_at is not None else []),
             ],
         )
     wall = prior_wall + time.time() - t0
     venv.close()
     _append_jsonl(history_file, {"event": "end", "steps": int(model.num_timesteps),
                                  "time": time.strftime("%Y-%m-%d %H:%M:%S"), "wall_time_s": round(time.time() - t0, 1)})
+    if stop_at is not None:
+        # Not finished: no final zip (its presence means done). The checkpoint is the snapshot.
+        snap = ckpt_dir / f"ppo_{stop_at}_steps.zip"
+        wall_file.write_text(str(wall))
+        log.info("stopped at %d of %d steps; snapshot %s (ship it with python -m bc_lightning.players.embed %s %s "
+                 "--steps %d; the same command without stop_at resumes)", model.num_timesteps, int(cfg.steps), snap,
+                 out, game, stop_at)
+        return {"game": game, "steps": int(model.num_timesteps), "stopped_at": stop_at, "schedule_steps": int(cfg.steps),
+                "snapshot": str(snap), "wall_time_s": round(wall, 1)}
     full = out / f"{game}_with_optimizer.zip"
     model.save(full)
     strip_optimizer(full, final_zip)
