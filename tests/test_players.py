@@ -330,11 +330,11 @@ def test_stop_at_ends_a_segment_on_a_checkpoint_and_keeps_the_full_schedule(tmp_
     # not of a 128-step one (which would give 1 - 64/128).
     opt = read_member_weights(tmp_path / "checkpoints" / "ppo_128_steps.zip", "policy.optimizer.pth")
     assert opt["param_groups"][0]["lr"] == pytest.approx(2.5e-4 * (1 - 64 / 256))
-    assert train_player(cfg("stop_at=128"))["steps"] == 128  # already there: nothing more is trained
+    assert train_player(cfg("stop_at=128"))["steps"] == 128  # already there: nothing is trained or recorded
     card = train_player(cfg())
     assert card["steps"] == 256 and (tmp_path / "Breakout.zip").is_file()
     segments = [(h["event"], h["steps"]) for h in card["history"] if h["event"] != "checkpoint"]
-    assert segments == [("start", 0), ("end", 128), ("start", 128), ("end", 128), ("start", 128), ("end", 256)]
+    assert segments == [("start", 0), ("end", 128), ("start", 128), ("end", 256)]
 
 
 def test_shipping_a_snapshot_states_its_cost_and_refuses_one_that_does_not_play(tmp_path, monkeypatch):

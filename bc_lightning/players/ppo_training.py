@@ -205,6 +205,12 @@ def train_player(cfg) -> dict:
                                              "wall_time_s": round(prior_wall + time.time() - t0, 1)})
             return ok
 
+    stop_at = int(cfg.stop_at) if cfg.get("stop_at") is not None and int(cfg.stop_at) < int(cfg.steps) else None
+    if stop_at is not None and model.num_timesteps >= stop_at:
+        venv.close()
+        log.info("already at %d steps (stop_at=%d): nothing to train", model.num_timesteps, stop_at)
+        return {"game": game, "steps": int(model.num_timesteps), "stopped_at": stop_at,
+                "schedule_steps": int(cfg.steps), "snapshot": str(ckpt_dir / f"ppo_{stop_at}_steps.zip")}
     # Each invocation (first run or resume) is one training segment; the card lists them all, so
     # a player trained over several sessions says exactly how it was made.
     history_file = out / "history.jsonl"
@@ -212,8 +218,7 @@ def train_player(cfg) -> dict:
     _append_jsonl(history_file, {"event": "start", "command": _command(), "steps": int(model.num_timesteps),
                                  "time": time.strftime("%Y-%m-%d %H:%M:%S")})
     remaining = int(cfg.steps) - model.num_timesteps
-    stop_at = int(cfg.stop_at) if cfg.get("stop_at") is not None and int(cfg.stop_at) < int(cfg.steps) else None
-    if remaining > 0 and (stop_at is None or model.num_timesteps < stop_at):
+    if remaining > 0:
         model.learn(
             total_timesteps=remaining,
             reset_num_timesteps=resume is None,

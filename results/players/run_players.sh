@@ -1,16 +1,23 @@
 #!/usr/bin/env bash
 # Player training on a 2-core CPU: two lanes, one torch thread each, run side by side.
 #
-# Every job resumes from its latest checkpoint (every 100k steps; 50k for the ladder run), so
-# re-running this script after a kill or at the start of a session carries unfinished trainings
-# forward. A job whose final zip exists is skipped by the command itself (it only re-scores).
-#   lane A: the Breakout ladder (seed 1, snapshots at 50k..600k), then Enduro, Qbert, BeamRider
-#   lane B: SpaceInvaders, Seaquest, MsPacman
-# The lr / clip schedules of the six games decay over 2M steps (as Pong's did). A finished player
-# is shipped (python -m bc_lightning.players.embed) when it passes its floor. A checkpoint can be
-# shipped before the run ends: python -m bc_lightning.players.embed players_out/<Game> <Game> --steps 1000000
+#   results/players/run_players.sh        # both lanes      (A or B: one lane)
+#
+# Every job resumes from its latest checkpoint (every 100k steps), so re-running this script after
+# a kill, or at the start of a session, carries unfinished trainings forward. A job whose final zip
+# exists is skipped by the command itself (it only re-scores).
+#   lane A: Enduro, Qbert, BeamRider        lane B: SpaceInvaders, Seaquest, MsPacman
+# Every schedule (lr, clip) decays over STEPS (2M). Each game first trains to MILESTONE (1M, the
+# issue's minimum: stop_at ends the segment on that checkpoint and keeps the 2M schedule) and the
+# snapshot ships (python -m bc_lightning.players.embed ... --steps MILESTONE) if it passes its
+# floor. Only then does the lane go on to the next game, so every game has a player as early as
+# possible; afterwards each training continues to STEPS. A game's embedded player is never
+# replaced by this script: shipping a later checkpoint is a decision made on the two scores
+# (python -m bc_lightning.players.embed players_out/<Game> <Game> [--steps N]).
+# The Breakout ladder was made with: job players_out/Breakout-s1 Breakout 600000 seed=1 checkpoint_every=50000
 set -uo pipefail
 steps=${STEPS:-2000000}
+milestone=${MILESTONE:-1000000}
 common="torch_threads=1 log_every=50000"
 job() {  # out_dir game steps extra...
   local out=$1 game=$2 n=$3; shift 3
@@ -19,19 +26,23 @@ job() {  # out_dir game steps extra...
   python -m bc_lightning.player game=$game steps=$n out_dir=$out $common "$@" \
     hydra.run.dir=$out/logs >>"$out/train.log" 2>&1
 }
-ship() {  # out_dir game: the finished player becomes the game's embedded default if it plays its game
-  [ -f "bc_lightning/players/embedded/$2.zip" ] && return 0
-  OMP_NUM_THREADS=1 python -m bc_lightning.players.embed "$1" "$2" >>"$1/ship.log" 2>&1 || echo "not shipped: $2 (see $1/ship.log)"
+ship() {  # out_dir game [embed options]: becomes the game's embedded default if it plays its game
+  local out=$1 game=$2; shift 2
+  [ -f "bc_lightning/players/embedded/$game.zip" ] && return 0
+  OMP_NUM_THREADS=1 python -m bc_lightning.players.embed "$out" "$game" "$@" >>"$out/ship.log" 2>&1 \
+    || echo "not shipped: $game $* (see $out/ship.log)"
 }
-laneA() {
-  job players_out/Breakout-s1 Breakout 600000 seed=1 checkpoint_every=50000
-  for g in Enduro Qbert BeamRider; do job players_out/$g $g "$steps" && ship players_out/$g $g; done
+first() {  # game: train to the milestone and ship that snapshot
+  local out=players_out/$1
+  [ -f "$out/checkpoints/ppo_${milestone}_steps.zip" ] || job "$out" "$1" "$steps" stop_at=$milestone || return 1
+  ship "$out" "$1" --steps "$milestone"
 }
-laneB() {
-  for g in SpaceInvaders Seaquest MsPacman; do job players_out/$g $g "$steps" && ship players_out/$g $g; done
+lane() {  # games...
+  for g in "$@"; do first "$g"; done
+  for g in "$@"; do job players_out/$g $g "$steps" && ship players_out/$g $g; done
 }
 case "${1:-both}" in
-  A) laneA ;;
-  B) laneB ;;
-  *) laneA & laneB; wait ;;
+  A) lane Enduro Qbert BeamRider ;;
+  B) lane SpaceInvaders Seaquest MsPacman ;;
+  *) lane Enduro Qbert BeamRider & lane SpaceInvaders Seaquest MsPacman; wait ;;
 esac
