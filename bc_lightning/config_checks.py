@@ -416,6 +416,7 @@ def check_player_training(cfg: DictConfig) -> None:
     check_int(cfg, "eval_seed", 0)
     check_int(cfg, "torch_threads", 1, none_ok=True)
     check_int(cfg, "stop_at", 1, none_ok=True)
+    check_choice(cfg, "precision", ("fp32", "bf16"))
     stop = cfg.get("stop_at")
     if stop is not None and int(stop) % int(cfg.checkpoint_every):
         raise ConfigError(f"stop_at={stop} is invalid: it must be a multiple of checkpoint_every="

@@ -11,6 +11,7 @@ out_dir: players_out/${game.name}
 checkpoint_every: 100000
 log_every: 20000
 torch_threads: null     # e.g. 1 to run two trainings side by side on 2 cores
+precision: fp32         # bf16: the PPO updates' CNN in bf16 autocast (faster on CPUs with AMX); weights stay fp32
 evaluate_only: false    # score an existing ${out_dir}/${game.name}.zip (or evaluate_path) and print the card
 evaluate_path: null
 write_card: false       # with evaluate_only: write the re-scored card back over ${out_dir}/${game.name}.json

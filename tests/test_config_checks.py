@@ -88,6 +88,8 @@ CATALOGUE = [
     ("synthesize", ["ckpt={ckpt}", "prior=uniform"], "uniform"),
     ("player", ["steps=0"], "steps=0"),
     ("player", ["ppo.learning_rate=0"], "ppo.learning_rate=0"),
+    ("player", ["precision=fp8"], "precision='fp8'"),
+    ("player", ["stop_at=150000"], "stop_at=150000"),
 ]
 _CONFIGS = {"train": "train", "generate": "generate", "evaluate": "evaluate", "synthesize": "synthesize",
             "player": "train_player"}

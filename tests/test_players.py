@@ -309,7 +309,9 @@ def test_player_command_trains_resumes_and_reproduces_its_card(tmp_path):
 def test_stop_at_ends_a_segment_on_a_checkpoint_and_keeps_the_full_schedule(tmp_path):
     """stop_at: the segment ends on its checkpoint with no final zip (so the run is not "done"),
     the learning rate there is the one of the full `steps` schedule, and the same command without
-    stop_at resumes to the end."""
+    stop_at resumes to the end. The first segment runs with bf16 updates, which leave every
+    stored tensor float32."""
+    import torch
     from hydra import compose, initialize_config_dir
 
     from bc_lightning import conf_dir
@@ -322,7 +324,7 @@ def test_stop_at_ends_a_segment_on_a_checkpoint_and_keeps_the_full_schedule(tmp_
                 "game=Breakout", f"out_dir={tmp_path}", "checkpoint_every=64", "ppo.n_envs=2", "ppo.n_steps=32",
                 "ppo.batch_size=32", "ppo.n_epochs=1", "eval_episodes=1", "torch_threads=1", "steps=256", *extra])
 
-    out = train_player(cfg("stop_at=128"))
+    out = train_player(cfg("stop_at=128", "precision=bf16"))
     assert out["stopped_at"] == 128 and out["steps"] == 128 and out["schedule_steps"] == 256
     assert not (tmp_path / "Breakout.zip").exists()
     assert sorted(p.name for p in (tmp_path / "checkpoints").iterdir()) == ["ppo_128_steps.zip", "ppo_64_steps.zip"]
@@ -330,6 +332,10 @@ def test_stop_at_ends_a_segment_on_a_checkpoint_and_keeps_the_full_schedule(tmp_
     # not of a 128-step one (which would give 1 - 64/128).
     opt = read_member_weights(tmp_path / "checkpoints" / "ppo_128_steps.zip", "policy.optimizer.pth")
     assert opt["param_groups"][0]["lr"] == pytest.approx(2.5e-4 * (1 - 64 / 256))
+    # precision=bf16 autocasts the updates only: weights and optimizer state stay float32.
+    weights = read_member_weights(tmp_path / "checkpoints" / "ppo_128_steps.zip", "policy.pth")
+    assert {v.dtype for v in weights.values()} == {torch.float32}
+    assert {v.dtype for st in opt["state"].values() for v in st.values() if v.dim()} == {torch.float32}
     assert train_player(cfg("stop_at=128"))["steps"] == 128  # already there: nothing is trained or recorded
     card = train_player(cfg())
     assert card["steps"] == 256 and (tmp_path / "Breakout.zip").is_file()

@@ -60,6 +60,58 @@ class _Progress(BaseCallback):
         return True
 
 
+class _PPO(PPO):
+    """SB3's PPO, whose updates can run the CNN features in bf16 autocast (``precision=bf16``).
+
+    Only the update's forward and backward through the features extractor are autocast: on a CPU
+    with AMX that halves the update's time, while a rollout's batch of ``n_envs`` observations
+    gains nothing. The action and value heads, the log-probabilities, the ratio and the losses
+    stay float32, and so do the weights and the optimizer: the checkpoints and the shipped file
+    are what an fp32 training writes. ``benchmarks/bench_player_training.py`` measures both.
+    """
+
+    bf16_updates: bool = False
+
+    def train(self) -> None:
+        if not self.bf16_updates:
+            return super().train()
+        fe = self.policy.features_extractor
+        inner = fe.forward
+
+        def autocast_forward(x: torch.Tensor) -> torch.Tensor:
+            with torch.autocast("cpu", dtype=torch.bfloat16):
+                return inner(x).float()
+
+        fe.forward = autocast_forward  # an instance attribute: the state dict is unchanged
+        try:
+            return super().train()
+        finally:
+            del fe.forward
+
+
+def build_ppo(ppo, venv, seed: int, precision: str = "fp32") -> PPO:
+    """The PPO of ``python -m bc_lightning.player``: RL Zoo Atari hyperparameters (``ppo``, the
+    config's group), lin_ schedules over the run's steps, CPU, and fp32 or bf16 updates."""
+    if precision not in ("fp32", "bf16"):
+        raise ValueError(f"precision={precision!r} is invalid: use fp32 or bf16.")
+    model = _PPO(
+        "CnnPolicy",
+        venv,
+        n_steps=ppo.n_steps,
+        n_epochs=ppo.n_epochs,
+        batch_size=ppo.batch_size,
+        learning_rate=linear(ppo.learning_rate),
+        clip_range=linear(ppo.clip_range),
+        vf_coef=ppo.vf_coef,
+        ent_coef=ppo.ent_coef,
+        seed=seed,
+        device="cpu",
+        verbose=0,
+    )
+    model.bf16_updates = precision == "bf16"
+    return model
+
+
 def strip_optimizer(src: Path, dst: Path) -> None:
     """Copy an SB3 zip without its optimizer state (about two thirds of a PPO file)."""
     with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
@@ -158,20 +210,7 @@ def train_player(cfg) -> dict:
     t0 = time.time()
     prior_wall = 0.0
     wall_file = out / "wall_time_s.txt"
-    model = PPO(
-        "CnnPolicy",
-        venv,
-        n_steps=ppo.n_steps,
-        n_epochs=ppo.n_epochs,
-        batch_size=ppo.batch_size,
-        learning_rate=linear(ppo.learning_rate),
-        clip_range=linear(ppo.clip_range),
-        vf_coef=ppo.vf_coef,
-        ent_coef=ppo.ent_coef,
-        seed=cfg.seed,
-        device="cpu",
-        verbose=0,
-    )
+    model = build_ppo(ppo, venv, int(cfg.seed), str(cfg.get("precision", "fp32")))
     if resume is not None:
         log.info("resuming from %s", resume)
         load_checkpoint_weights(model, resume)

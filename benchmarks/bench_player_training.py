@@ -1,0 +1,107 @@
+"""PPO player training with fp32 updates against bf16-autocast updates, side by side in one run.
+
+    python benchmarks/bench_player_training.py [--game Breakout] [--rounds 3] [--threads 1] [--untrained]
+
+Each round builds the player command's PPO (``bc_lightning.players.ppo_training.build_ppo``, RL Zoo
+Atari hyperparameters, 8 envs x 128 steps) once per precision, alternating, and times one rollout
+and one update (4 epochs over the 1,024 steps). It prints the medians, the agent steps/s of a
+whole rollout + update, and their ratio. It also checks what bf16 does to PPO's ratio: the
+update's first ratio pi_new / pi_old is 1 in exact arithmetic, and here it is computed with the
+bf16 features against the rollout's fp32 log-probabilities, on the same weights: those of the
+game's shipped player (whose confident logits are where rounding shows), or fresh ones with
+``--untrained``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+
+import numpy as np
+import torch
+from common import Timer
+from omegaconf import OmegaConf
+from stable_baselines3.common.callbacks import BaseCallback
+
+from bc_lightning.envs import make_sb3_vec_env
+from bc_lightning.players.ppo_training import build_ppo
+from bc_lightning.players.sb3_zip import read_sb3_zip
+from bc_lightning.players.sources import EMBEDDED_DIR
+
+PPO_CFG = OmegaConf.create({"n_envs": 8, "n_steps": 128, "n_epochs": 4, "batch_size": 256, "learning_rate": 2.5e-4,
+                            "clip_range": 0.1, "vf_coef": 0.5, "ent_coef": 0.01})
+
+
+class _Noop(BaseCallback):
+    def _on_step(self) -> bool:
+        return True
+
+
+def one_round(game: str, precision: str, seed: int, trained: bool) -> tuple[float, float, np.ndarray]:
+    """(rollout s, update s, |first-epoch ratio - 1| on the rollout) for a PPO from the shipped
+    player's weights (float32 copies of them) or, if not ``trained``, fresh ones."""
+    venv = make_sb3_vec_env(game, PPO_CFG.n_envs, seed, terminal_on_life_loss=True, clip_reward=True)
+    model = build_ppo(PPO_CFG, venv, seed, precision)
+    if trained:
+        weights = read_sb3_zip(EMBEDDED_DIR / f"{game}.zip").state_dict
+        model.policy.load_state_dict({k: v.float() for k, v in weights.items()})
+    model._setup_learn(10**6, None)
+    cb = _Noop()
+    cb.init_callback(model)
+    with Timer() as t_roll:
+        model.collect_rollouts(model.env, cb, model.rollout_buffer, n_rollout_steps=PPO_CFG.n_steps)
+    buf = model.rollout_buffer
+    obs = torch.as_tensor(buf.observations.reshape(-1, *buf.obs_shape))
+    act = torch.as_tensor(buf.actions.reshape(-1)).long()
+    old = torch.as_tensor(buf.log_probs.reshape(-1))
+    with torch.no_grad():
+        model.bf16_updates, keep = True, model.bf16_updates
+        fe, inner = model.policy.features_extractor, model.policy.features_extractor.forward
+
+        def fwd(x):
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
+                return inner(x).float()
+
+        fe.forward = fwd
+        ratios = []
+        for i in range(0, len(act), PPO_CFG.batch_size):
+            _, logp, _ = model.policy.evaluate_actions(obs[i:i + PPO_CFG.batch_size], act[i:i + PPO_CFG.batch_size])
+            ratios.append(torch.exp(logp - old[i:i + PPO_CFG.batch_size]))
+        del fe.forward
+        model.bf16_updates = keep
+    with Timer() as t_upd:
+        model.train()
+    venv.close()
+    return t_roll.s, t_upd.s, (torch.cat(ratios) - 1).abs().numpy()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--game", default="Breakout")
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--untrained", action="store_true", help="fresh weights instead of the shipped player's")
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    res: dict[str, list] = {"fp32": [], "bf16": []}
+    for r in range(args.rounds):
+        for precision in ("fp32", "bf16"):
+            res[precision].append(one_round(args.game, precision, seed=r, trained=not args.untrained))
+    steps = PPO_CFG.n_envs * PPO_CFG.n_steps
+    rate = {}
+    print(f"{args.game}, {'fresh' if args.untrained else 'the shipped player' + chr(39) + 's'} weights, "
+          f"{args.threads} torch thread(s), {args.rounds} rounds of {steps} agent steps, medians:")
+    for precision, rows in res.items():
+        roll = statistics.median(x[0] for x in rows)
+        upd = statistics.median(x[1] for x in rows)
+        dev = np.concatenate([x[2] for x in rows])
+        rate[precision] = steps / (roll + upd)
+        print(f"  {precision}: rollout {roll:.2f} s, update {upd:.2f} s, {rate[precision]:.0f} agent steps/s; "
+              f"first-epoch |ratio - 1|: mean {dev.mean():.2e}, max {dev.max():.2e}, "
+              f"{(dev > PPO_CFG.clip_range).mean():.1%} beyond the clip range {PPO_CFG.clip_range}")
+    print(f"bf16 updates / fp32: {rate['bf16'] / rate['fp32']:.2f}x the agent steps/s "
+          "(the rollouts are the same fp32 code in both)")
+
+
+if __name__ == "__main__":
+    main()
