@@ -104,6 +104,7 @@ def run_card(run: Path, game: str, steps: int | None) -> tuple[Path, dict]:
         "algorithm": "PPO (stable-baselines3, RL Zoo Atari hyperparameters)",
         "hyperparameters": cfg["ppo"],
         "seed": int(cfg["seed"]),
+        "training_precision": cfg.get("precision", "fp32"),  # of the PPO updates (bf16: autocast CNN)
         "command": history[0]["command"],
         "history": history,
         "training_curve": training_curve(run),

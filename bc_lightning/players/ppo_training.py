@@ -292,6 +292,7 @@ def train_player(cfg) -> dict:
         "steps": int(model.num_timesteps),
         "wall_time_s": round(wall, 1),
         "seed": int(cfg.seed),
+        "training_precision": str(cfg.get("precision", "fp32")),
         "command": _command(),
         "history": [json.loads(line) for line in history_file.read_text().splitlines() if line.strip()],
         "torch": torch.__version__,

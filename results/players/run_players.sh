@@ -18,7 +18,10 @@
 set -uo pipefail
 steps=${STEPS:-2000000}
 milestone=${MILESTONE:-1000000}
-common="torch_threads=1 log_every=50000"
+# PRECISION=bf16 (the default since Qbert, BeamRider, Seaquest and MsPacman): the PPO updates run the
+# CNN in bf16 autocast, about 1.5-2x the agent steps/s here (benchmarks/bench_player_training.py);
+# Breakout, Pong, Enduro and SpaceInvaders were trained in fp32.
+common="torch_threads=1 log_every=50000 precision=${PRECISION:-bf16}"
 job() {  # out_dir game steps extra...
   local out=$1 game=$2 n=$3; shift 3
   [ -f "$out/$game.zip" ] && { echo "done: $out"; return 0; }
