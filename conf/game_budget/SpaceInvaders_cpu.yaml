@@ -3,7 +3,8 @@
 # trajectory. Training, at about 12 ms per training stack and epoch for the Combined VAE + CNN
 # lane (measured on Pong, bf16, one thread), is held to about 60 min: train stacks x epochs
 # <= 290k. Evaluation, at about 200 steps/s, to about 10 min: episodes x 390 <= 60k per condition.
-# Trajectories cut from 300 to 48 (about 15k train stacks); epochs stay 20.
+# Trajectories cut from 300 to 48 (about 15k train stacks); epochs stay 20. Measured with the
+# shipped 2M-step player: 48 trajectories hold 16,962 stacks (353 per trajectory).
 data:
   protocol:
     trajectories: 48     # paper 300; a multiple of 6 keeps the 4:1:1 start mix
