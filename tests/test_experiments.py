@@ -186,10 +186,14 @@ def test_evaluate_label_names_a_condition_left_out():
     assert label == ["interpolatory not evaluated"]
 
 
-def test_table3_skips_and_lists_games_without_a_player(tmp_path, cache):  # noqa: F811
+def test_table3_skips_and_lists_games_without_a_player(tmp_path, cache, monkeypatch):  # noqa: F811
+    from bc_lightning.players import sources
     from bc_lightning.report import write_report
     from bc_lightning.train import train
 
+    # A game without a player, whichever games have one by now: an empty folder of embedded players.
+    (tmp_path / "no_players").mkdir()
+    monkeypatch.setattr(sources, "EMBEDDED_DIR", tmp_path / "no_players")
     res = train(_cfg(tmp_path / "qbert", cache, "game=Qbert", "model=cnn", "skip_missing_player=true"))
     assert res["status"] == "skipped: no player" and "No embedded player for Qbert" in res["reason"]
     # Without the switch the missing player is an error, never a silent substitute.
