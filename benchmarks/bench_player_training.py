@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import statistics
+from contextlib import nullcontext
 
 import numpy as np
 import torch
@@ -24,7 +25,7 @@ from omegaconf import OmegaConf
 from stable_baselines3.common.callbacks import BaseCallback
 
 from bc_lightning.envs import make_sb3_vec_env
-from bc_lightning.players.ppo_training import build_ppo
+from bc_lightning.players.ppo_training import bf16_features, build_ppo
 from bc_lightning.players.sb3_zip import read_sb3_zip
 from bc_lightning.players.sources import EMBEDDED_DIR
 
@@ -54,21 +55,10 @@ def one_round(game: str, precision: str, seed: int, trained: bool) -> tuple[floa
     obs = torch.as_tensor(buf.observations.reshape(-1, *buf.obs_shape))
     act = torch.as_tensor(buf.actions.reshape(-1)).long()
     old = torch.as_tensor(buf.log_probs.reshape(-1))
-    with torch.no_grad():
-        model.bf16_updates, keep = True, model.bf16_updates
-        fe, inner = model.policy.features_extractor, model.policy.features_extractor.forward
-
-        def fwd(x):
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
-                return inner(x).float()
-
-        fe.forward = fwd
-        ratios = []
-        for i in range(0, len(act), PPO_CFG.batch_size):
-            _, logp, _ = model.policy.evaluate_actions(obs[i:i + PPO_CFG.batch_size], act[i:i + PPO_CFG.batch_size])
-            ratios.append(torch.exp(logp - old[i:i + PPO_CFG.batch_size]))
-        del fe.forward
-        model.bf16_updates = keep
+    with torch.no_grad(), (bf16_features(model.policy) if precision == "bf16" else nullcontext()):
+        ratios = [torch.exp(model.policy.evaluate_actions(obs[i:i + PPO_CFG.batch_size],
+                                                          act[i:i + PPO_CFG.batch_size])[1] - old[i:i + PPO_CFG.batch_size])
+                  for i in range(0, len(act), PPO_CFG.batch_size)]
     with Timer() as t_upd:
         model.train()
     venv.close()

@@ -8,6 +8,8 @@ import shlex
 import sys
 import time
 import zipfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -60,14 +62,34 @@ class _Progress(BaseCallback):
         return True
 
 
+@contextmanager
+def bf16_features(policy) -> Iterator[None]:
+    """Inside the block, ``policy``'s features extractor runs in bf16 autocast and returns float32
+    features, so the heads, log-probabilities and losses after it stay float32. The forward is
+    swapped as an instance attribute: the state dict, and so every saved file, is unchanged."""
+    fe = policy.features_extractor
+    inner = fe.forward
+
+    def autocast_forward(x: torch.Tensor) -> torch.Tensor:
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            return inner(x).float()
+
+    fe.forward = autocast_forward
+    try:
+        yield
+    finally:
+        del fe.forward
+
+
 class _PPO(PPO):
     """SB3's PPO, whose updates can run the CNN features in bf16 autocast (``precision=bf16``).
 
-    Only the update's forward and backward through the features extractor are autocast: on a CPU
-    with AMX that halves the update's time, while a rollout's batch of ``n_envs`` observations
-    gains nothing. The action and value heads, the log-probabilities, the ratio and the losses
-    stay float32, and so do the weights and the optimizer: the checkpoints and the shipped file
-    are what an fp32 training writes. ``benchmarks/bench_player_training.py`` measures both.
+    Only the update's forward and backward through the features extractor are autocast
+    (:func:`bf16_features`): on a CPU with AMX that halves the update's time, while a rollout's
+    batch of ``n_envs`` observations gains nothing. The action and value heads, the
+    log-probabilities, the ratio and the losses stay float32, and so do the weights and the
+    optimizer: the checkpoints and the shipped file are what an fp32 training writes.
+    ``benchmarks/bench_player_training.py`` measures both.
     """
 
     bf16_updates: bool = False
@@ -75,18 +97,8 @@ class _PPO(PPO):
     def train(self) -> None:
         if not self.bf16_updates:
             return super().train()
-        fe = self.policy.features_extractor
-        inner = fe.forward
-
-        def autocast_forward(x: torch.Tensor) -> torch.Tensor:
-            with torch.autocast("cpu", dtype=torch.bfloat16):
-                return inner(x).float()
-
-        fe.forward = autocast_forward  # an instance attribute: the state dict is unchanged
-        try:
+        with bf16_features(self.policy):
             return super().train()
-        finally:
-            del fe.forward
 
 
 def build_ppo(ppo, venv, seed: int, precision: str = "fp32") -> PPO:
@@ -129,8 +141,12 @@ def _append_jsonl(path: Path, record: dict) -> None:
         f.write(json.dumps(record) + "\n")
 
 
+def _checkpoint_steps(path: Path) -> int:
+    return int(path.stem.split("_")[1])  # ppo_<steps>_steps.zip, as SB3's CheckpointCallback names it
+
+
 def _latest_checkpoint(ckpt_dir: Path) -> Path | None:
-    ckpts = sorted(ckpt_dir.glob("ppo_*_steps.zip"), key=lambda p: int(p.stem.split("_")[1]))
+    ckpts = sorted(ckpt_dir.glob("ppo_*_steps.zip"), key=_checkpoint_steps)
     return ckpts[-1] if ckpts else None
 
 
@@ -204,9 +220,18 @@ def train_player(cfg) -> dict:
         return card
 
     ppo = cfg.ppo
-    venv = make_sb3_vec_env(game, ppo.n_envs, cfg.seed, terminal_on_life_loss=True, clip_reward=True)
     ckpt_dir = out / "checkpoints"
     resume = _latest_checkpoint(ckpt_dir)
+    stop_at = int(cfg.stop_at) if cfg.get("stop_at") is not None and int(cfg.stop_at) < int(cfg.steps) else None
+
+    def stopped(steps: int, **extra) -> dict:
+        return {"game": game, "steps": steps, "stopped_at": stop_at, "schedule_steps": int(cfg.steps),
+                "snapshot": str(ckpt_dir / f"ppo_{stop_at}_steps.zip"), **extra}
+
+    if stop_at is not None and resume is not None and _checkpoint_steps(resume) >= stop_at:
+        log.info("already at %d steps (stop_at=%d): nothing to train", _checkpoint_steps(resume), stop_at)
+        return stopped(_checkpoint_steps(resume))
+    venv = make_sb3_vec_env(game, ppo.n_envs, cfg.seed, terminal_on_life_loss=True, clip_reward=True)
     t0 = time.time()
     prior_wall = 0.0
     wall_file = out / "wall_time_s.txt"
@@ -244,12 +269,6 @@ def train_player(cfg) -> dict:
                                              "wall_time_s": round(prior_wall + time.time() - t0, 1)})
             return ok
 
-    stop_at = int(cfg.stop_at) if cfg.get("stop_at") is not None and int(cfg.stop_at) < int(cfg.steps) else None
-    if stop_at is not None and model.num_timesteps >= stop_at:
-        venv.close()
-        log.info("already at %d steps (stop_at=%d): nothing to train", model.num_timesteps, stop_at)
-        return {"game": game, "steps": int(model.num_timesteps), "stopped_at": stop_at,
-                "schedule_steps": int(cfg.steps), "snapshot": str(ckpt_dir / f"ppo_{stop_at}_steps.zip")}
     # Each invocation (first run or resume) is one training segment; the card lists them all, so
     # a player trained over several sessions says exactly how it was made.
     history_file = out / "history.jsonl"
@@ -279,8 +298,7 @@ def train_player(cfg) -> dict:
         log.info("stopped at %d of %d steps; snapshot %s (ship it with python -m bc_lightning.players.embed %s %s "
                  "--steps %d; the same command without stop_at resumes)", model.num_timesteps, int(cfg.steps), snap,
                  out, game, stop_at)
-        return {"game": game, "steps": int(model.num_timesteps), "stopped_at": stop_at, "schedule_steps": int(cfg.steps),
-                "snapshot": str(snap), "wall_time_s": round(wall, 1)}
+        return stopped(int(model.num_timesteps), wall_time_s=round(wall, 1))
     full = out / f"{game}_with_optimizer.zip"
     model.save(full)
     strip_optimizer(full, final_zip)
