@@ -21,7 +21,7 @@ from bc_lightning.players import (
     player_record,
 )
 from bc_lightning.players.sources import EMBEDDED_DIR, embedded_games, embedded_variants, hub_repo
-from bc_lightning.players.score import score_player
+from bc_lightning.players.score import entropy_bits, score_player
 
 
 # Small forward passes are far faster on one thread on a busy 2-core machine.
@@ -101,6 +101,12 @@ def test_fp16_player_selects_the_fp32_actions_on_its_own_dataset(game, variant):
     selected, _, n = protocol_actions(load_embedded(game, variant), game, trajectories=check["trajectories"])
     assert n == check["trajectories"] and len(selected) == check["observations"]
     assert actions_sha256(selected) == check["fp32_selected_sha256"]
+
+
+def test_entropy_bits_of_one_action_is_plus_zero():
+    """A player that only ever selects one action has entropy 0.0, not -0.0 (which prints "-0.00")."""
+    assert str(entropy_bits(np.array([7, 0, 0]))) == "0.0"
+    assert entropy_bits(np.array([1, 1, 2])) == pytest.approx(1.5)
 
 
 def test_embedded_players_fit_the_package_budget():

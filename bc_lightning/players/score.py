@@ -69,7 +69,8 @@ def entropy_bits(counts: np.ndarray) -> float:
     """Entropy in bits of the distribution given by action counts (any non-negative numbers)."""
     counts = np.asarray(counts, float)
     p = counts[counts > 0] / max(float(counts.sum()), 1e-300)
-    return float(-(p * np.log2(p)).sum())
+    # + 0.0: a player with one action sums -(1 * 0) = -0.0, which would print as "-0.00".
+    return float(-(p * np.log2(p)).sum()) + 0.0
 
 
 def action_distribution(counts: np.ndarray, labels: list[str]) -> dict:
