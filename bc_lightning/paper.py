@@ -138,7 +138,9 @@ def player_deviation(cfg, player=None) -> str | None:
     target = str(pcfg.get("_target_", "")).rsplit(".", 1)[-1]
     kind = _PLAYER_KINDS.get(target, target or "unknown")
     name = getattr(player, "name", None) or (Path(str(pcfg["path"])).name if pcfg.get("path") else None)
-    return f"player {name or kind} (paper: {PROTOCOL['player']})"
+    failing = getattr(player, "fails_skill_test", None)
+    below = f", shipped below its skill test: {failing}" if failing else ""
+    return f"player {name or kind}{below} (paper: {PROTOCOL['player']})"
 
 
 def protocol_deviations(cfg, *, training: bool = True, evaluation: bool = True, player=None,

@@ -144,6 +144,24 @@ def test_label_names_every_knob(overrides, named):
     assert label and named in label, label
 
 
+def test_label_names_a_player_shipped_below_its_skill_test():
+    """An embedded player shipped with --keep-failing (here the ladder's random-level 50k rung) says
+    so in the label and in the player record of every result made with it; one that passes does not."""
+    from bc_lightning.paper import protocol_deviations
+    from bc_lightning.players import load_embedded
+
+    with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+        cfg = compose("train", overrides=["player=embedded", "player.variant=ppo-s1-50k"])
+    rung, default = load_embedded("Breakout", "ppo-s1-50k"), load_embedded("Breakout")
+    assert rung.fails_skill_test == "mean - 2 SE -0.5 <= random mean + 2 SE 3.0"
+    assert rung.record()["fails_skill_test"] == rung.fails_skill_test
+    assert protocol_deviations(cfg, player=rung)[-1] == (
+        "player embedded-Breakout-ppo-s1-50k, shipped below its skill test: mean - 2 SE -0.5 <= random "
+        "mean + 2 SE 3.0 (paper: SB2 zoo v1.4 DQN)")
+    assert default.fails_skill_test is None and "fails_skill_test" not in default.record()
+    assert "below its skill test" not in "; ".join(protocol_deviations(cfg, player=default))
+
+
 def test_cpu_budget_sizes_each_game_and_its_label_names_every_cut():
     """budget=cpu (and experiment=table3_cpu) take each game's sizes from conf/game_budget; Breakout
     keeps the paper's sizes; generate and evaluate read the same sizes; the label names each cut."""

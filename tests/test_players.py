@@ -62,8 +62,14 @@ def test_embedded_player_card_and_play(game, variant):
         card["random_score_mean"] + 2 * card["random_score_std"] / math.sqrt(n))
     if variant == "default":
         assert gap > 0, card
+    # The card's verdict is its numbers' (floor included), and a failing player carries it when loaded.
+    from bc_lightning.players.embed import passes
+
+    ok, why = passes(card)
+    assert card["plays_its_game"] == ok and card.get("plays_its_game_note") == (None if ok else why), card
 
     player = load_embedded(game, variant=variant)
+    assert player.fails_skill_test == (None if ok else why)
     assert player.n_actions == {"Breakout": 4, "Pong": 6}.get(game, player.n_actions)
     # Enduro scores only as the race goes on (a game is one day, about 3,300 steps): two whole games.
     episodes, steps = {"Enduro": (2, 3400)}.get(game, (4, 1200))

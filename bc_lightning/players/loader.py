@@ -159,6 +159,7 @@ class FilePlayer:
         self.name = name or path.stem
         self.identity = policy.sha256[:16]
         self.source, self.revision = source, revision
+        self.fails_skill_test: str | None = None  # an embedded player's card note, when it ships below its floor
         check_player_fits(self, game, n_actions(game))
 
     def act(self, obs: np.ndarray) -> np.ndarray:
@@ -173,6 +174,8 @@ class FilePlayer:
                "algo": self.algo, "sha256": self.policy.sha256, "file": str(self.path)}
         if self.revision:
             rec["revision"] = self.revision
+        if self.fails_skill_test:  # only then: older manifests stay byte-identical
+            rec["fails_skill_test"] = self.fails_skill_test
         return rec
 
 

@@ -5,6 +5,7 @@ All three go through the one pickle-free loader (:func:`bc_lightning.players.loa
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import re
@@ -63,7 +64,12 @@ def load_embedded(game: str, variant: str | None = None, sha256: str | None = No
         )
     # The default variant keeps its historical name: it is part of every dataset manifest.
     name = f"embedded-ppo-{game}" if path.stem == game else f"embedded-{path.stem}"
-    return load_player(path, game, sha256=sha256, name=name, source="embedded")
+    player = load_player(path, game, sha256=sha256, name=name, source="embedded")
+    # A player shipped below its skill test (--keep-failing) says so in every result made with it.
+    card = json.loads(path.with_suffix(".json").read_text())
+    if card.get("plays_its_game") is False:
+        player.fails_skill_test = card.get("plays_its_game_note", "fails its card's skill test")
+    return player
 
 
 def hub_repo(game: str) -> tuple[str, str]:

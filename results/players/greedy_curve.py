@@ -74,7 +74,7 @@ def main(argv: list[str] | None = None) -> None:
         s = sampling.get(r["steps"])
         print(f"| {r['steps']:,} | {r['score_mean']:.1f} ± {se:.1f} | {r['sticky_score_mean']:.1f} | "
               f"{'' if s is None else f'{s:.1f}'} | {r['random_score_mean']:.1f} | "
-              f"{r['majority_action']} {100 * r['majority_action_share']:.1f}% | {r['action_entropy_bits']:.2f} |")
+              f"{r['majority_action']} {100 * r['majority_action_share']:.1f}% | {r['action_entropy_bits'] + 0.0:.2f} |")
 
 
 if __name__ == "__main__":
