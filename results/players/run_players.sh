@@ -7,6 +7,7 @@
 # a kill, or at the start of a session, carries unfinished trainings forward. A job whose final zip
 # exists is skipped by the command itself (it only re-scores).
 #   lane A: Enduro, Qbert, BeamRider        lane B: SpaceInvaders, Seaquest, MsPacman
+#   lane C (run_players.sh C, on its own): MsPacman on a 10M schedule in players_out/MsPacman-10M
 # Every schedule (lr, clip) decays over STEPS (2M). Each game first trains to MILESTONE (1M, the
 # issue's minimum: stop_at ends the segment on that checkpoint and keeps the 2M schedule) and the
 # snapshot ships (python -m bc_lightning.players.embed ... --steps MILESTONE) if it passes its
@@ -44,8 +45,20 @@ lane() {  # games...
   for g in "$@"; do first "$g"; done
   for g in "$@"; do job players_out/$g $g "$steps" && ship players_out/$g $g; done
 }
+long_run() {  # game steps milestones...: a new run on a longer schedule, each milestone shipped if it passes
+  local game=$1 n=$2; shift 2
+  local out=players_out/$game-$((n / 1000000))M m
+  for m in "$@"; do
+    [ -f "$out/checkpoints/ppo_${m}_steps.zip" ] || job "$out" "$game" "$n" stop_at=$m || return 1
+    ship "$out" "$game" --steps "$m"
+  done
+  job "$out" "$game" "$n" && ship "$out" "$game"
+}
 case "${1:-both}" in
   A) lane Enduro Qbert BeamRider ;;
   B) lane SpaceInvaders Seaquest MsPacman ;;
+  # MsPacman's greedy player scored below random after the 2M schedule (results/players/beamrider_mspacman.md):
+  # the RL Zoo's 10M schedule, one lane, checked for shipping every 2M steps.
+  C) long_run MsPacman 10000000 2000000 4000000 6000000 8000000 ;;
   *) lane Enduro Qbert BeamRider & lane SpaceInvaders Seaquest MsPacman; wait ;;
 esac
