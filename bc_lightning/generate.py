@@ -31,6 +31,8 @@ def generate(cfg: DictConfig) -> dict:
         n_envs=cfg.data.n_envs, workers=cfg.data.workers, trajectories=cfg.get("trajectories"), verify=cfg.data.verify,
     )
     info["player"] = player.name
+    if getattr(player, "fails_skill_test", None):
+        info["player_fails_skill_test"] = player.fails_skill_test
     return info
 
 
@@ -42,6 +44,8 @@ def format_summary(info: dict) -> str:
                      f"{c['steps']:7d} steps, mean length {c['mean_length']:.1f}")
     lines.append(f"  total: {s['trajectories']} trajectories, {s['steps']} steps; truncated: {s['truncated']}")
     lines.append(f"  player {info.get('player', '?')}: mean raw return {s['mean_return_raw']:.2f}")
+    if info.get("player_fails_skill_test"):  # a player shipped below its card's skill test (--keep-failing)
+        lines.append(f"  the player was shipped below its skill test: {info['player_fails_skill_test']}")
     lines.append(f"  repeated (sticky) steps: {100 * s['repeated_share']:.1f}%")
     rate = f"{info['steps_per_s']:.0f} steps/s" if info.get("steps_per_s") else "reused, nothing generated"
     lines.append(f"  disk: {info['disk_bytes'] / 1e6:.1f} MB; generation: {info['wall_time_s']:.1f} s, {rate}")

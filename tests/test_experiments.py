@@ -162,6 +162,17 @@ def test_label_names_a_player_shipped_below_its_skill_test():
     assert "below its skill test" not in "; ".join(protocol_deviations(cfg, player=default))
 
 
+def test_generate_summary_names_a_player_shipped_below_its_skill_test():
+    from bc_lightning.generate import format_summary
+
+    info = {"dataset_dir": "/d", "player": "embedded-ppo-BeamRider", "disk_bytes": 1e6, "wall_time_s": 1.0,
+            "summary": {"conditions": {0: {"trajectories": 4, "steps": 40, "mean_length": 10.0}}, "trajectories": 4,
+                        "steps": 40, "truncated": 0, "mean_return_raw": 1.0, "repeated_share": 0.25}}
+    assert "skill test" not in format_summary(info)
+    info["player_fails_skill_test"] = "mean 680.8 < floor 700"
+    assert "  the player was shipped below its skill test: mean 680.8 < floor 700" in format_summary(info).splitlines()
+
+
 def test_cpu_budget_sizes_each_game_and_its_label_names_every_cut():
     """budget=cpu (and experiment=table3_cpu) take each game's sizes from conf/game_budget; Breakout
     keeps the paper's sizes; generate and evaluate read the same sizes; the label names each cut."""
