@@ -25,7 +25,7 @@ from bc_lightning.games import check_game
 from bc_lightning.players.half_precision import fp16_check, halve_weights
 from bc_lightning.players.loader import load_player
 from bc_lightning.players.sources import embedded_path
-from bc_lightning.players.ppo_training import evaluate_card, strip_optimizer
+from bc_lightning.players.ppo_training import checkpoint_steps, evaluate_card, list_checkpoints, strip_optimizer
 
 log = logging.getLogger(__name__)
 
@@ -119,7 +119,7 @@ def run_card(run: Path, game: str, steps: int | None) -> tuple[Path, dict]:
         return src, card
     src = run / "checkpoints" / f"ppo_{steps}_steps.zip"
     if not src.is_file():
-        have = sorted(int(p.stem.split("_")[1]) for p in (run / "checkpoints").glob("ppo_*_steps.zip"))
+        have = [checkpoint_steps(p) for p in list_checkpoints(run / "checkpoints")]
         raise SystemExit(f"No checkpoint of {steps} steps in {run}/checkpoints; it has {have}.")
     card["training_curve"] = [p for p in card["training_curve"] if p[0] <= steps]
     wall, how = snapshot_wall_time(history, steps, src)

@@ -141,12 +141,18 @@ def _append_jsonl(path: Path, record: dict) -> None:
         f.write(json.dumps(record) + "\n")
 
 
-def _checkpoint_steps(path: Path) -> int:
-    return int(path.stem.split("_")[1])  # ppo_<steps>_steps.zip, as SB3's CheckpointCallback names it
+def checkpoint_steps(path: Path) -> int:
+    """The agent steps of a checkpoint: ``ppo_<steps>_steps.zip``, as SB3's CheckpointCallback names it."""
+    return int(path.stem.split("_")[1])
+
+
+def list_checkpoints(ckpt_dir: Path) -> list[Path]:
+    """A run's checkpoints (``<out_dir>/checkpoints``), in step order."""
+    return sorted(ckpt_dir.glob("ppo_*_steps.zip"), key=checkpoint_steps)
 
 
 def _latest_checkpoint(ckpt_dir: Path) -> Path | None:
-    ckpts = sorted(ckpt_dir.glob("ppo_*_steps.zip"), key=_checkpoint_steps)
+    ckpts = list_checkpoints(ckpt_dir)
     return ckpts[-1] if ckpts else None
 
 
@@ -228,9 +234,9 @@ def train_player(cfg) -> dict:
         return {"game": game, "steps": steps, "stopped_at": stop_at, "schedule_steps": int(cfg.steps),
                 "snapshot": str(ckpt_dir / f"ppo_{stop_at}_steps.zip"), **extra}
 
-    if stop_at is not None and resume is not None and _checkpoint_steps(resume) >= stop_at:
-        log.info("already at %d steps (stop_at=%d): nothing to train", _checkpoint_steps(resume), stop_at)
-        return stopped(_checkpoint_steps(resume))
+    if stop_at is not None and resume is not None and checkpoint_steps(resume) >= stop_at:
+        log.info("already at %d steps (stop_at=%d): nothing to train", checkpoint_steps(resume), stop_at)
+        return stopped(checkpoint_steps(resume))
     venv = make_sb3_vec_env(game, ppo.n_envs, cfg.seed, terminal_on_life_loss=True, clip_reward=True)
     t0 = time.time()
     prior_wall = 0.0

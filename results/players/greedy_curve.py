@@ -25,7 +25,7 @@ import torch
 
 from bc_lightning.games import check_game
 from bc_lightning.players.embed import training_curve
-from bc_lightning.players.ppo_training import evaluate_card
+from bc_lightning.players.ppo_training import checkpoint_steps, evaluate_card, list_checkpoints
 
 
 def _score(ckpt: Path, game: str, episodes: int, seed: int) -> dict:
@@ -50,11 +50,11 @@ def main(argv: list[str] | None = None) -> None:
         for line in cache_file.read_text().splitlines():
             rec = json.loads(line)
             cache[(rec["steps"], rec["episodes"], rec["seed"])] = rec
-    ckpts = sorted(args.run.glob("checkpoints/ppo_*_steps.zip"), key=lambda p: int(p.stem.split("_")[1]))
+    ckpts = list_checkpoints(args.run / "checkpoints")
     sampling = dict((int(s), v) for s, v in training_curve(args.run))
     rows = []
     for ckpt in ckpts:
-        steps = int(ckpt.stem.split("_")[1])
+        steps = checkpoint_steps(ckpt)
         if steps % args.every:
             continue
         key = (steps, args.episodes, args.seed)
