@@ -22,6 +22,7 @@ def generate(cfg: DictConfig) -> dict:
 
     from bc_lightning.data.dataset_builder import ensure_dataset
     from bc_lightning.data.protocol import Protocol
+    from bc_lightning.players.base import skill_test_failure
 
     log.info("run folder: %s", cfg.paths.output_dir)
     player = instantiate(cfg.player)
@@ -31,8 +32,8 @@ def generate(cfg: DictConfig) -> dict:
         n_envs=cfg.data.n_envs, workers=cfg.data.workers, trajectories=cfg.get("trajectories"), verify=cfg.data.verify,
     )
     info["player"] = player.name
-    if getattr(player, "fails_skill_test", None):
-        info["player_fails_skill_test"] = player.fails_skill_test
+    if skill_test_failure(player):
+        info["player_fails_skill_test"] = skill_test_failure(player)
     return info
 
 

@@ -132,13 +132,16 @@ def player_deviation(cfg, player=None) -> str | None:
     A player object that sets ``paper_player = True`` is the paper's; no player this project
     can load is, so every label names the player.
     """
+    # Imported here, not at the top: the players package imports torch, and report reads this module only for its tables.
+    from bc_lightning.players.base import skill_test_failure
+
     if player is not None and getattr(player, "paper_player", False):
         return None
     pcfg = cfg.get("player") or {}
     target = str(pcfg.get("_target_", "")).rsplit(".", 1)[-1]
     kind = _PLAYER_KINDS.get(target, target or "unknown")
     name = getattr(player, "name", None) or (Path(str(pcfg["path"])).name if pcfg.get("path") else None)
-    failing = getattr(player, "fails_skill_test", None)
+    failing = skill_test_failure(player) if player is not None else None
     below = f", shipped below its skill test: {failing}" if failing else ""
     return f"player {name or kind}{below} (paper: {PROTOCOL['player']})"
 

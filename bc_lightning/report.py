@@ -285,11 +285,24 @@ def _clone_cell(row: dict) -> str:
     return f"{fl} / {row['clone_full_game']:.1f} vs {row['player_full_game']:.1f}"
 
 
+def _protocol_cell(row: dict, notes: list[str]) -> str:
+    """``paper`` for a run of the paper's protocol, else ``departs [i]``, adding its label to ``notes``."""
+    if not row.get("label"):
+        return "paper"
+    if row["label"] not in notes:
+        notes.append(row["label"])
+    return f"departs [{notes.index(row['label']) + 1}]"
+
+
 def markdown(rows: list[dict], warnings: list[str] = ()) -> str:
     clone = any("clone_full_game" in r for r in rows)
-    head = "| Game | Model | Weights | Interp. ours | Interp. paper | Extrap. ours | Extrap. paper | Train/val stacks (ours) | Train/val stacks (paper) | Player |"
+    head = ("| Game | Model | Weights | Interp. ours | Interp. paper | Extrap. ours | Extrap. paper | "
+            "Train/val stacks (ours) | Train/val stacks (paper) | Player | Protocol |")
     out = [head + (" Clone score vs player (first life / full game) |" if clone else ""),
-           "|---|---|---|---|---|---|---|---|---|---|" + ("---|" if clone else "")]
+           "|---|---|---|---|---|---|---|---|---|---|---|" + ("---|" if clone else "")]
+    # Each distinct label is written once, as a numbered note under the table: a reduced run's
+    # label is long, and repeating it in every model's row buried the numbers.
+    notes: list[str] = []
     skipped = sorted({r["game"] for r in rows if "skipped" in r and "interpolatory_mean" not in r})
     for r in rows:
         if r["game"] in skipped:
@@ -300,9 +313,11 @@ def markdown(rows: list[dict], warnings: list[str] = ()) -> str:
         out.append(
             f"| {r['game']} | {r['model']} | {r.get('weights', '—')} | {_cell(r, 'interpolatory')} | {paper[0] if paper else '—'} | "
             f"{_cell(r, 'extrapolatory')} | {paper[1] if paper else '—'} | {ours_n} | "
-            f"{f'{t1[0]:,} / {t1[1]:,}' if t1 else '—'} | {r.get('player', '')}{' (departs from the paper: ' + r['label'] + ')' if r.get('label') else ''} |"
+            f"{f'{t1[0]:,} / {t1[1]:,}' if t1 else '—'} | {r.get('player', '')} | {_protocol_cell(r, notes)} |"
             + (f" {_clone_cell(r)} |" if clone else "")
         )
+    if notes:
+        out += [""] + [f"[{i}] Departs from the paper: {lab}." for i, lab in enumerate(notes, 1)]
     out += _headline_lines(headline([r for r in rows if r["game"] not in skipped]))
     out += _difficulty_lines([r for r in rows if r["game"] not in skipped])
     if skipped:

@@ -123,9 +123,11 @@ def train(cfg: DictConfig) -> dict:
     """Run the whole pipeline for one (game, model) and return the metrics dict."""
     check_train(cfg)  # every value, before any heavy import or expensive work
     import lightning as L
+    import torch
     from hydra.utils import instantiate
 
     from bc_lightning.callbacks import ResumeState
+    from bc_lightning.cpu_bf16 import warn_if_bf16_is_slow
     from bc_lightning.games import check_game
 
     t0 = time.time()
@@ -135,10 +137,10 @@ def train(cfg: DictConfig) -> dict:
     log.info("run folder: %s", out_dir)
     L.seed_everything(cfg.seed, workers=True)
     if cfg.get("torch_threads"):
-        import torch
-
         # Two 1-thread runs side by side beat one 2-thread run on a 2-core machine.
         torch.set_num_threads(int(cfg.torch_threads))
+    on_cpu = cfg.trainer.get("accelerator", "auto") == "cpu" or not torch.cuda.is_available()
+    warn_if_bf16_is_slow(str(cfg.trainer.precision), "trainer.precision", on_cpu=on_cpu, fp32="32-true")
 
     from bc_lightning.checkpoint_io import check_checkpoint
     from bc_lightning.data.datamodule_factory import build_datamodule

@@ -204,8 +204,9 @@ def test_evaluate_command_refuses_wrong_checkpoint_then_runs(tmp_path, breakout_
     text = md.read_text()
     assert "| Breakout | combined | unknown |" in text and "85.8" in text and "| Breakout | cnn | unknown |" in text
     # A reduced evaluation can never pass for the paper's: the row names every departure.
-    assert ("(departs from the paper: interpolatory episodes 3 (paper 300); extrapolatory episodes 2 (paper 300); "
-            "extrapolatory capped at 200 steps per episode; player embedded-ppo-Breakout (paper: SB2 zoo v1.4 DQN))"
+    assert "| embedded-ppo-Breakout | departs [1] |" in text and "| paper |" not in text
+    assert ("[1] Departs from the paper: interpolatory episodes 3 (paper 300); extrapolatory episodes 2 (paper 300); "
+            "extrapolatory capped at 200 steps per episode; player embedded-ppo-Breakout (paper: SB2 zoo v1.4 DQN)."
             ) in text
     assert json.loads((tmp_path / "results.json").read_text())["game"] == "Breakout"
 

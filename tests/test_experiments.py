@@ -188,14 +188,16 @@ def test_cpu_budget_sizes_each_game_and_its_label_names_every_cut():
     assert (enduro.data.protocol.trajectories, enduro.epochs, enduro.eval.interpolatory.episodes) == (18, 6, 18)
     assert gen.data.protocol.trajectories == ev.data.protocol.trajectories == 18
     assert ev.eval.interpolatory.episodes == ev.eval.extrapolatory.episodes == 18
-    assert enduro.torch_threads == 1 and enduro.trainer.precision == "bf16-mixed"
+    # fp32, the paper's: bf16 autocast is slower than fp32 on a CPU without bf16 units (an opt-in).
+    assert enduro.torch_threads == 1 and enduro.trainer.precision == "32-true"
     assert enduro.data.protocol.conditions == paper.data.protocol.conditions and enduro.data.split == paper.data.split
     assert (breakout.data.protocol.trajectories, breakout.epochs, breakout.eval.extrapolatory.episodes) == (300, 20, 300)
     assert pong.model.lr == 1e-4, "Pong's CNN keeps its Table II override"
-    assert protocol_deviations(enduro)[:5] == [
-        "trajectories 18 (paper 300)", "epochs 6 (paper 20)", "precision bf16-mixed (paper fp32)",
+    assert protocol_deviations(enduro)[:4] == [
+        "trajectories 18 (paper 300)", "epochs 6 (paper 20)",
         "interpolatory episodes 18 (paper 300)", "extrapolatory episodes 18 (paper 300)"]
-    assert protocol_deviations(breakout)[0] == "precision bf16-mixed (paper fp32)"
+    assert not any(d.startswith(("trajectories", "epochs", "precision", "interpolatory", "extrapolatory"))
+                   for d in protocol_deviations(breakout)), "Breakout keeps the paper's full protocol"
     from bc_lightning.games import GAMES
 
     with initialize_config_dir(str(conf_dir()), version_base="1.3"):

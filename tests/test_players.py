@@ -395,3 +395,14 @@ def test_shipping_a_snapshot_states_its_cost_and_refuses_one_that_does_not_play(
     on_disk = json.loads((tmp_path / "embedded" / "Breakout-tiny.json").read_text())
     assert on_disk == shipped and on_disk["weights_dtype"] == "float32" and on_disk["variant"] == "tiny"
     assert load_embedded("Breakout", variant="tiny").n_actions == 4
+
+
+def test_random_scores_are_played_once_per_game_and_seed():
+    """The card's random baseline is cached per (game, episodes, seed): scoring every checkpoint of
+    a run replays it once, and it equals the random player scored afresh."""
+    from bc_lightning.players.ppo_training import random_scores
+
+    first = random_scores("Breakout", 2, 7)
+    assert random_scores("Breakout", 2, 7) is first and not first.flags.writeable
+    fresh = score_player(RandomPlayer(4, 7), "Breakout", episodes=2, seed=7)
+    assert first.tolist() == fresh.tolist()

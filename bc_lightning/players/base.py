@@ -55,6 +55,15 @@ class RandomPlayer:
         return self._rng.integers(0, self.n_actions, size=len(obs), dtype=np.int64)
 
 
+def skill_test_failure(player: Player) -> str | None:
+    """Why ``player`` was shipped below its card's skill test (``embed --keep-failing``), or ``None``.
+
+    Only an embedded player with such a card sets ``fails_skill_test``; every other player passes
+    or has no card, and labels and summaries then say nothing.
+    """
+    return getattr(player, "fails_skill_test", None)
+
+
 def check_player_fits(player: Player, game: str, n_actions: int) -> None:
     """Fail before any step is played when the player's action count does not fit the game."""
     if player.n_actions != n_actions:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import shlex
@@ -17,6 +18,7 @@ import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 
+from bc_lightning.cpu_bf16 import warn_if_bf16_is_slow
 from bc_lightning.env_rules import PAPER_RULES
 from bc_lightning.envs import make_sb3_vec_env
 from bc_lightning.games import check_game, n_actions
@@ -174,6 +176,18 @@ def load_checkpoint_weights(model: PPO, path: Path) -> None:
                               "Resume with the command that started the training, or use a fresh out_dir.") from None
 
 
+@functools.cache
+def random_scores(game: str, episodes: int, seed: int) -> np.ndarray:
+    """The random player's full-game scores float (episodes,) on the card seeds.
+
+    They depend on nothing else, so they are played once per process: scoring every checkpoint
+    of a run (``results/players/greedy_curve.py``) used to replay them each time. Read-only.
+    """
+    rand = score_player(RandomPlayer(n_actions(game), seed), game, episodes=episodes, seed=seed)
+    rand.setflags(write=False)
+    return rand
+
+
 def evaluate_card(zip_path: Path, game: str, episodes: int, seed: int,
                   sticky_p: float = PAPER_RULES.sticky_p) -> dict:
     """Score the player and a random player on the same seeds (full games, raw reward), the
@@ -184,7 +198,7 @@ def evaluate_card(zip_path: Path, game: str, episodes: int, seed: int,
     player = load_player(zip_path, game)
     scores, counts = play_games(player, game, episodes=episodes, seed=seed)
     sticky = score_player(player, game, episodes=episodes, seed=seed, sticky_p=sticky_p)
-    rand = score_player(RandomPlayer(n_actions(game), seed), game, episodes=episodes, seed=seed)
+    rand = random_scores(game, episodes, seed)
     return {
         "eval_episodes": episodes,
         "eval_seed": seed,
@@ -212,6 +226,8 @@ def train_player(cfg) -> dict:
     final_zip, card_path = out / f"{game}.zip", out / f"{game}.json"
     if cfg.torch_threads:
         torch.set_num_threads(int(cfg.torch_threads))
+    if not cfg.evaluate_only:  # PPO here always trains on the CPU (make_ppo)
+        warn_if_bf16_is_slow(str(cfg.precision), "precision", on_cpu=True, fp32="fp32")
 
     if cfg.evaluate_only:
         zip_path = Path(cfg.evaluate_path) if cfg.get("evaluate_path") else final_zip

@@ -1,6 +1,6 @@
 # @package _global_
 # A reduced protocol sized for a 2-core CPU: about 75 min per game for all three imitators (two
-# training lanes, one torch thread each, bf16 autocast) plus their joint Algorithm-1 evaluation.
+# training lanes, one torch thread each, fp32) plus their joint Algorithm-1 evaluation.
 # The per-game sizes are in conf/game_budget/<Game>_cpu.yaml; a game without one (Breakout) runs
 # the paper's full protocol. The start mix, split, hyperparameters (Pong's CNN override included)
 # and both evaluation conditions stay the paper's; trajectories, then epochs, then episodes are
@@ -10,4 +10,7 @@
 #   results/run_table3_cpu.sh Qbert                            # one game: generate, 3 trainings, joint evaluation, report
 torch_threads: 1
 trainer:
-  precision: bf16-mixed    # autocast on the CPU; weights and losses stay fp32 (named in the label)
+  # The paper's fp32. bf16-mixed autocast is about 1.6x faster on CPUs with bf16 units (AMX or
+  # AVX512-BF16), but 7-13x slower on one without them (measured: benchmarks/bench_precision.py), so
+  # it is an opt-in: trainer.precision=bf16-mixed (named in the label). Training warns where it would be slow.
+  precision: 32-true
