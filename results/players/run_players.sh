@@ -19,10 +19,13 @@
 set -uo pipefail
 steps=${STEPS:-2000000}
 milestone=${MILESTONE:-1000000}
-# PRECISION=bf16 (the default since Qbert, BeamRider, Seaquest and MsPacman): the PPO updates run the
-# CNN in bf16 autocast, about 1.5-2x the agent steps/s here (benchmarks/bench_player_training.py);
-# Breakout, Pong, Enduro and SpaceInvaders were trained in fp32.
-common="torch_threads=1 log_every=50000 precision=${PRECISION:-bf16}"
+# PRECISION=bf16 (used for Qbert, BeamRider, Seaquest and MsPacman, on a CPU with AMX): the PPO
+# updates run the CNN in bf16 autocast, about 1.5-2x the agent steps/s there
+# (benchmarks/bench_player_training.py); Breakout, Pong, Enduro and SpaceInvaders were trained in
+# fp32. On a CPU without bf16 units bf16 is emulated and many times slower, so the default follows
+# the CPU (bc_lightning.cpu_bf16).
+default_precision=$(python -c 'from bc_lightning.cpu_bf16 import cpu_has_bf16_units as f; print("bf16" if f() else "fp32")')
+common="torch_threads=1 log_every=50000 precision=${PRECISION:-$default_precision}"
 job() {  # out_dir game steps extra...
   local out=$1 game=$2 n=$3; shift 3
   [ -f "$out/$game.zip" ] && { echo "done: $out"; return 0; }
