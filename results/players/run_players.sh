@@ -17,6 +17,9 @@
 # (python -m bc_lightning.players.embed players_out/<Game> <Game> [--steps N]).
 # The Breakout ladder was made with: job players_out/Breakout-s1 Breakout 600000 seed=1 checkpoint_every=50000
 set -uo pipefail
+# One brace block, read whole before it runs, so that editing this file during a run of hours
+# cannot change what the run executes (bash otherwise reads a script as it goes).
+{
 steps=${STEPS:-2000000}
 milestone=${MILESTONE:-1000000}
 # PRECISION=bf16 (used for Qbert, BeamRider, Seaquest and MsPacman, on a CPU with AMX): the PPO
@@ -65,3 +68,5 @@ case "${1:-both}" in
   C) long_run MsPacman 10000000 2000000 4000000 6000000 8000000 ;;
   *) lane Enduro Qbert BeamRider & lane SpaceInvaders Seaquest MsPacman; wait ;;
 esac
+exit
+}
