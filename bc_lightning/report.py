@@ -286,9 +286,11 @@ def _clone_cell(row: dict) -> str:
 
 
 def _protocol_cell(row: dict, notes: list[str]) -> str:
-    """``paper`` for a run of the paper's protocol, else ``departs [i]``, adding its label to ``notes``."""
+    """``departs [i]``, adding the row's label to ``notes``, or ``none recorded`` for a row whose
+    results.json files name no departure. That is not a claim of the paper's protocol: files made
+    before labels named every departure (the player, the precision) carry none."""
     if not row.get("label"):
-        return "paper"
+        return "none recorded"
     if row["label"] not in notes:
         notes.append(row["label"])
     return f"departs [{notes.index(row['label']) + 1}]"

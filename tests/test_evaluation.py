@@ -204,7 +204,7 @@ def test_evaluate_command_refuses_wrong_checkpoint_then_runs(tmp_path, breakout_
     text = md.read_text()
     assert "| Breakout | combined | unknown |" in text and "85.8" in text and "| Breakout | cnn | unknown |" in text
     # A reduced evaluation can never pass for the paper's: the row names every departure.
-    assert "| embedded-ppo-Breakout | departs [1] |" in text and "| paper |" not in text
+    assert "| embedded-ppo-Breakout | departs [1] |" in text and "| none recorded |" not in text
     assert ("[1] Departs from the paper: interpolatory episodes 3 (paper 300); extrapolatory episodes 2 (paper 300); "
             "extrapolatory capped at 200 steps per episode; player embedded-ppo-Breakout (paper: SB2 zoo v1.4 DQN)."
             ) in text
@@ -284,3 +284,15 @@ def test_figures_leave_the_matplotlib_backend_alone(tmp_path):
             assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     finally:
         matplotlib.use("Agg")
+
+
+def test_report_writes_each_label_once_and_claims_nothing_without_one():
+    from bc_lightning.report import _protocol_cell
+
+    notes: list[str] = []
+    assert _protocol_cell({"label": "trajectories 18 (paper 300); epochs 6 (paper 20)"}, notes) == "departs [1]"
+    assert _protocol_cell({"label": "epochs 10 (paper 20)"}, notes) == "departs [2]"
+    assert _protocol_cell({"label": "trajectories 18 (paper 300); epochs 6 (paper 20)"}, notes) == "departs [1]"
+    # No label is not the paper's protocol: older files name no departure at all.
+    assert _protocol_cell({"label": ""}, notes) == _protocol_cell({}, notes) == "none recorded"
+    assert notes == ["trajectories 18 (paper 300); epochs 6 (paper 20)", "epochs 10 (paper 20)"]
