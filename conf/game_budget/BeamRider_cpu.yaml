@@ -3,13 +3,17 @@
 # trajectory. Training, at about 12 ms per training stack and epoch for the Combined VAE + CNN
 # lane (measured on Pong, bf16, one thread), is held to about 60 min: train stacks x epochs
 # <= 290k. Evaluation, at about 200 steps/s, to about 10 min: episodes x 680 <= 60k per condition.
-# Trajectories cut from 300 to 24 (about 13k train stacks); epochs stay 20.
+# Trajectories cut from 300 to 24 (about 13k train stacks, estimated); epochs stay 20.
+# Measured with the shipped 2M-step player: 24 trajectories held 23,854 stacks (994 per trajectory,
+# over the estimate of 680; generated in 39 s), about 19k train stacks x 20 epochs, 30% over the
+# 290k budget. So trajectories are cut again, to 18 (about 14k train stacks x 20 epochs), and the
+# episodes to 60 per condition (60 x 994 <= 60k).
 data:
   protocol:
-    trajectories: 24     # paper 300; a multiple of 6 keeps the 4:1:1 start mix
+    trajectories: 18     # paper 300; a multiple of 6 keeps the 4:1:1 start mix
 epochs: 20               # paper 20
 eval:
   interpolatory:
-    episodes: 84       # paper 300; a multiple of 6 keeps the 4:1:1 start mix
+    episodes: 60       # paper 300; a multiple of 6 keeps the 4:1:1 start mix
   extrapolatory:
-    episodes: 84       # paper 300
+    episodes: 60       # paper 300

@@ -4,6 +4,8 @@
 # lane (measured on Pong, bf16, one thread), is held to about 60 min: train stacks x epochs
 # <= 290k. Evaluation, at about 200 steps/s, to about 10 min: episodes x 250 <= 60k per condition.
 # Trajectories cut from 300 to 72 (about 14.5k train stacks); epochs stay 20.
+# Measured with the shipped 1M-step player: 72 trajectories hold 12,278 stacks (171 per trajectory,
+# under the estimate), so the sizes stand: the row is shorter than planned.
 data:
   protocol:
     trajectories: 72     # paper 300; a multiple of 6 keeps the 4:1:1 start mix

@@ -4,6 +4,8 @@
 # lane (measured on Pong, bf16, one thread), is held to about 60 min: train stacks x epochs
 # <= 290k. Evaluation, at about 200 steps/s, to about 10 min: episodes x 570 <= 60k per condition.
 # Trajectories cut from 300 to 30 (about 13.6k train stacks); epochs stay 20.
+# Measured with the shipped 1M-step player: 30 trajectories hold 13,249 stacks (442 per trajectory;
+# generated in 100 s with 2 workers), so the sizes stand.
 data:
   protocol:
     trajectories: 30     # paper 300; a multiple of 6 keeps the 4:1:1 start mix
