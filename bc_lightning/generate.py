@@ -32,8 +32,9 @@ def generate(cfg: DictConfig) -> dict:
         n_envs=cfg.data.n_envs, workers=cfg.data.workers, trajectories=cfg.get("trajectories"), verify=cfg.data.verify,
     )
     info["player"] = player.name
-    if skill_test_failure(player):
-        info["player_fails_skill_test"] = skill_test_failure(player)
+    failing = skill_test_failure(player)
+    if failing:
+        info["player_fails_skill_test"] = failing
     return info
 
 

@@ -141,7 +141,7 @@ def player_deviation(cfg, player=None) -> str | None:
     target = str(pcfg.get("_target_", "")).rsplit(".", 1)[-1]
     kind = _PLAYER_KINDS.get(target, target or "unknown")
     name = getattr(player, "name", None) or (Path(str(pcfg["path"])).name if pcfg.get("path") else None)
-    failing = skill_test_failure(player) if player is not None else None
+    failing = skill_test_failure(player)  # None for no player object too
     below = f", shipped below its skill test: {failing}" if failing else ""
     return f"player {name or kind}{below} (paper: {PROTOCOL['player']})"
 

@@ -2,7 +2,7 @@
 
     python benchmarks/bench_precision.py [--steps 6] [--threads 1] [--models combined,cnn]
 
-A batch of 32 real Breakout stacks (the project's environment factory, random actions) goes
+A batch of 32 real Breakout stacks (the project's lockstep env, random starts) goes
 through each model's own loss, backward and Adam step, with the two precisions interleaved step
 by step so that a busy machine slows both alike. Prints ms per step and the bf16 / fp32 time
 ratio, and whether the CPU lists bf16 units: below 1 bf16 is faster (CPUs with AMX or
@@ -19,28 +19,22 @@ import torch
 from common import Timer
 
 from bc_lightning.cpu_bf16 import cpu_has_bf16_units
-from bc_lightning.envs import make_env
+from bc_lightning.env_rules import PAPER_RULES
+from bc_lightning.envs import make_vec_env
 from bc_lightning.models import MODELS
 
 
 def real_batch(game: str = "Breakout", n: int = 32, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
-    """(obs uint8 (n, 4, 84, 84), actions int64 (n,)) from n random-action steps of the real game."""
-    env = make_env(game)  # (84, 84, 1) frames; the last 4 make a stack, newest last
-    obs, _ = env.reset(seed=seed)
-    rng = np.random.default_rng(seed)
-    frames = [obs[..., 0]] * 4
-    stacks, acts = [], []
-    for _ in range(n):
-        a = int(rng.integers(env.action_space.n))
-        stacks.append(np.stack(frames[-4:]))
-        acts.append(a)
-        obs, _, term, trunc, _ = env.step(a)
-        frames.append(obs[..., 0])
-        if term or trunc:
-            obs, _ = env.reset()
-            frames = [obs[..., 0]] * 4
+    """(obs uint8 (n, 4, 84, 84), actions int64 (n,)): one random-action step of each of n slots of
+    the project's lockstep env, with the protocol's rules and its own frame stacking."""
+    env = make_vec_env(game, n, PAPER_RULES)
+    for i in range(n):
+        env.begin(i, seed + i, n_random=10 * i)  # slots at different points of the game
+    env.wait()
+    obs = env.obs.copy()
+    acts = np.random.default_rng(seed).integers(0, env.n_actions, n)
     env.close()
-    return torch.from_numpy(np.stack(stacks)), torch.tensor(acts, dtype=torch.int64)
+    return torch.from_numpy(obs), torch.from_numpy(acts.astype(np.int64))
 
 
 def step_ms(model, opt, batch, bf16: bool) -> float:
