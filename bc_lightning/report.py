@@ -19,7 +19,7 @@ import numpy as np
 from bc_lightning.config_checks import ConfigError, cli_errors, run_cli
 from bc_lightning.games import GAMES, action_labels
 from bc_lightning.models import MODELS
-from bc_lightning.paper import TABLE1, TABLE3
+from bc_lightning.paper import PROTOCOL, TABLE1, TABLE3
 from bc_lightning.players.score import entropy_bits
 
 log = logging.getLogger(__name__)
@@ -158,7 +158,8 @@ def collect(root: Path, weights: str = "best") -> tuple[list[dict], list[str]]:
                     row["clone_full_game"] = sc["full_game_mean"]
                     row["player_full_game"] = sc["player_full_game_mean"]
                     row[f"{c}_imitator_driven_mean"] = 100 * v["mean"]
-        row["label"] = "; ".join(dict.fromkeys(x for lab in labels if lab for x in lab.split("; ")))
+        row["label"] = _with_player("; ".join(dict.fromkeys(x for lab in labels if lab for x in lab.split("; "))),
+                                    e["player"])
         rows.append(row)
     covered = {(r["game"], r["model"]) for r in rows}
     for s in skipped:
@@ -285,10 +286,25 @@ def _clone_cell(row: dict) -> str:
     return f"{fl} / {row['clone_full_game']:.1f} vs {row['player_full_game']:.1f}"
 
 
+def _with_player(label: str, player: str | None) -> str:
+    """``label``, with the player named where the label predates naming it.
+
+    No player this project loads is the paper's (``paper.player_deviation``), and every
+    results.json records its player, so a label without a ``player ...`` phrase is completed here,
+    saying that the report, not the run, named it. A precision an old label omits cannot be
+    recovered from the files and stays unnamed.
+    """
+    if player and not any(part.startswith("player ") for part in label.split("; ")):
+        named = (f"player {player} (paper: {PROTOCOL['player']}; named by report from the player record: "
+                 "the files' label predates naming it)")
+        label = f"{label}; {named}" if label else named
+    return label
+
+
 def _protocol_cell(row: dict, notes: list[str]) -> str:
     """``departs [i]``, adding the row's label to ``notes``, or ``none recorded`` for a row whose
-    results.json files name no departure. That is not a claim of the paper's protocol: files made
-    before labels named every departure (the player, the precision) carry none."""
+    results.json files name no departure (nor a player). That is not a claim of the paper's protocol:
+    files made before labels named every departure (the player, the precision) carry none."""
     if not row.get("label"):
         return "none recorded"
     if row["label"] not in notes:

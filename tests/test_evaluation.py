@@ -296,3 +296,17 @@ def test_report_writes_each_label_once_and_claims_nothing_without_one():
     # No label is not the paper's protocol: older files name no departure at all.
     assert _protocol_cell({"label": ""}, notes) == _protocol_cell({}, notes) == "none recorded"
     assert notes == ["trajectories 18 (paper 300); epochs 6 (paper 20)", "epochs 10 (paper 20)"]
+
+
+def test_report_names_the_player_a_label_predates():
+    from bc_lightning.report import _with_player
+
+    # Labels made before they named the player get it from the player record, marked as the report's.
+    assert _with_player("epochs 10 (paper 20)", "embedded-ppo-Pong") == (
+        "epochs 10 (paper 20); player embedded-ppo-Pong (paper: SB2 zoo v1.4 DQN; named by report from the "
+        "player record: the files' label predates naming it)")
+    assert _with_player("", "embedded-ppo-Breakout").startswith("player embedded-ppo-Breakout (paper: SB2 zoo v1.4 DQN; named by report")
+    # A label that names its player, or a row with no player record, is left as it is.
+    named = "trajectories 18 (paper 300); player embedded-ppo-Enduro (paper: SB2 zoo v1.4 DQN)"
+    assert _with_player(named, "embedded-ppo-Enduro") == named
+    assert _with_player("", None) == ""
