@@ -126,6 +126,19 @@ def _training_differences(cfg) -> list[str]:
     return out
 
 
+def player_phrase(name: str, failing: str | None = None, source: str | None = None) -> str:
+    """The label phrase naming a player that is not the paper's: ``player <name>[, shipped below its
+    skill test: <why>] (paper: <the paper's player>[; <source>])``. ``source`` says who named it
+    when not the run itself (the report, for labels that predate naming the player)."""
+    below = f", shipped below its skill test: {failing}" if failing else ""
+    return f"player {name}{below} (paper: {PROTOCOL['player']}{f'; {source}' if source else ''})"
+
+
+def names_player(label: str) -> bool:
+    """Whether a ``results.json`` label (phrases joined by ``; ``) holds a :func:`player_phrase`."""
+    return any(part.startswith("player ") for part in label.split("; "))
+
+
 def player_deviation(cfg, player=None) -> str | None:
     """The player, when it is not the paper's (the SB2 zoo v1.4 DQN per game, further trained).
 
@@ -141,9 +154,7 @@ def player_deviation(cfg, player=None) -> str | None:
     target = str(pcfg.get("_target_", "")).rsplit(".", 1)[-1]
     kind = _PLAYER_KINDS.get(target, target or "unknown")
     name = getattr(player, "name", None) or (Path(str(pcfg["path"])).name if pcfg.get("path") else None)
-    failing = skill_test_failure(player)  # None for no player object too
-    below = f", shipped below its skill test: {failing}" if failing else ""
-    return f"player {name or kind}{below} (paper: {PROTOCOL['player']})"
+    return player_phrase(name or kind, skill_test_failure(player))  # no failure for no player object
 
 
 def protocol_deviations(cfg, *, training: bool = True, evaluation: bool = True, player=None,

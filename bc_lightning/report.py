@@ -19,7 +19,7 @@ import numpy as np
 from bc_lightning.config_checks import ConfigError, cli_errors, run_cli
 from bc_lightning.games import GAMES, action_labels
 from bc_lightning.models import MODELS
-from bc_lightning.paper import PROTOCOL, TABLE1, TABLE3
+from bc_lightning.paper import TABLE1, TABLE3, names_player, player_phrase
 from bc_lightning.players.score import entropy_bits
 
 log = logging.getLogger(__name__)
@@ -49,8 +49,9 @@ def _read(root: Path) -> tuple[list[dict], list[dict], list[dict], list[str]]:
         except json.JSONDecodeError as e:
             warns.append(f"skipped {p}: not valid JSON ({e})")
             continue
-        base = {"game": r.get("game"), "player": (r.get("player") or {}).get("name"), "label": r.get("label") or "",
-                "source": str(p.relative_to(root))}
+        player = r.get("player") or {}
+        base = {"game": r.get("game"), "player": player.get("name"), "player_fails": player.get("fails_skill_test"),
+                "label": r.get("label") or "", "source": str(p.relative_to(root))}
         if str(r.get("status", "")).startswith("skipped"):
             skipped.append({**base, "model": r.get("model"), "reason": r.get("reason", r["status"])})
         elif "imitators" in r:  # an evaluate run: one evaluation per imitator
@@ -159,7 +160,7 @@ def collect(root: Path, weights: str = "best") -> tuple[list[dict], list[str]]:
                     row["player_full_game"] = sc["player_full_game_mean"]
                     row[f"{c}_imitator_driven_mean"] = 100 * v["mean"]
         row["label"] = _with_player("; ".join(dict.fromkeys(x for lab in labels if lab for x in lab.split("; "))),
-                                    e["player"])
+                                    e["player"], e.get("player_fails"))
         rows.append(row)
     covered = {(r["game"], r["model"]) for r in rows}
     for s in skipped:
@@ -286,17 +287,17 @@ def _clone_cell(row: dict) -> str:
     return f"{fl} / {row['clone_full_game']:.1f} vs {row['player_full_game']:.1f}"
 
 
-def _with_player(label: str, player: str | None) -> str:
+def _with_player(label: str, player: str | None, failing: str | None = None) -> str:
     """``label``, with the player named where the label predates naming it.
 
     No player this project loads is the paper's (``paper.player_deviation``), and every
-    results.json records its player, so a label without a ``player ...`` phrase is completed here,
-    saying that the report, not the run, named it. A precision an old label omits cannot be
-    recovered from the files and stays unnamed.
+    results.json records its player (and, for one shipped below its skill test, why), so a label
+    without a player phrase is completed here with the run's own phrase, saying that the report,
+    not the run, named it. A precision an old label omits cannot be recovered from the files and
+    stays unnamed.
     """
-    if player and not any(part.startswith("player ") for part in label.split("; ")):
-        named = (f"player {player} (paper: {PROTOCOL['player']}; named by report from the player record: "
-                 "the files' label predates naming it)")
+    if player and not names_player(label):
+        named = player_phrase(player, failing, "named by report from the player record: the files' label predates naming it")
         label = f"{label}; {named}" if label else named
     return label
 

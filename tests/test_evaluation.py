@@ -310,3 +310,6 @@ def test_report_names_the_player_a_label_predates():
     named = "trajectories 18 (paper 300); player embedded-ppo-Enduro (paper: SB2 zoo v1.4 DQN)"
     assert _with_player(named, "embedded-ppo-Enduro") == named
     assert _with_player("", None) == ""
+    # A player shipped below its skill test says so, as the run's own label would.
+    assert _with_player("", "embedded-ppo-BeamRider", "mean 680.8 < floor 700").startswith(
+        "player embedded-ppo-BeamRider, shipped below its skill test: mean 680.8 < floor 700 (paper: SB2 zoo v1.4 DQN; named by report")
