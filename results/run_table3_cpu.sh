@@ -1,42 +1,87 @@
 #!/usr/bin/env bash
-# One Table III row on a 2-core CPU: results/run_table3_cpu.sh <Game>
+# Table III rows on a 2-core CPU: results/run_table3_cpu.sh <Game> [<Game> ...]
 #
 # The game's reduced protocol is conf/game_budget/<Game>_cpu.yaml (budget=cpu; Breakout has none
 # and runs the paper's full protocol): generate the dataset, train the three imitators in two
-# lanes (Combined VAE then CNN, and the Separate VAE), one torch thread each, in fp32 (on a CPU with
-# bf16 units, EXTRA=trainer.precision=bf16-mixed is about 1.6x faster; the label names it),
-# then evaluate all three together on the same episodes from their best-validation checkpoints,
-# let each clone play (its own game score beside the player's), and write the report. Every results.json label names each departure from the paper.
+# lanes, one torch thread each, in fp32 (on a CPU with bf16 units, EXTRA=trainer.precision=bf16-mixed
+# is about 1.6x faster; the label names it), then evaluate all three together on the same episodes
+# from their best-validation checkpoints, let each clone play (its own game score beside the
+# player's), and write the report. Every results.json label names each departure from the paper.
+#
+# Several games run as a pipeline, so neither core waits while the other finishes a game:
+#   lane A, per game: generate, Combined VAE, CNN; then straight on to the next game;
+#   lane B, per game: Separate VAE (once lane A has generated that game's data), then, once lane A
+#           has trained that game's other two, the joint evaluation, the clone drives and the report.
+# Each game's results are the same bytes as when it runs alone: only the order of the runs changes.
+# Each game goes to outputs/table3_cpu/<Game>; OUT names the folder instead, for a single game.
 #
 # Every step resumes: re-run the script after a kill (a finished training is not repeated).
+# Stop it with Ctrl-C (or SIGTERM to its process group): each training saves last.ckpt first.
 set -euo pipefail
 # The body is one brace block, read whole before it runs: bash otherwise reads a script as it goes,
 # so editing it (or a git pull) during an hour-long run would make the run execute garbage.
 {
-game=${1:?usage: results/run_table3_cpu.sh <Game>}
-out=${OUT:-outputs/table3_cpu/$game}
-common="game=$game budget=cpu ${EXTRA:-}"   # EXTRA: more overrides for every step (a smoke run: EXTRA=experiment=quick)
-python -m bc_lightning.generate $common
-train() {  # model
-  local m=$1 resume=""
-  [ -f "$out/$m/results.json" ] && { echo "done: $out/$m"; return 0; }
-  [ -f "$out/$m/checkpoints/last.ckpt" ] && resume="ckpt_path=last"
-  python -m bc_lightning.train model=$m $common callbacks.progress_bar=null callbacks.algorithm1=null $resume \
-    hydra.run.dir=$out/$m
+[ $# -ge 1 ] || { echo "usage: results/run_table3_cpu.sh <Game> [<Game> ...]" >&2; exit 2; }
+[ $# -eq 1 ] || [ -z "${OUT:-}" ] || {
+  echo "OUT=$OUT names one game's folder, but $# games were given: unset OUT (each game goes to outputs/table3_cpu/<Game>)" >&2
+  exit 2
 }
-( train combined && train cnn ) &
-lane=$!
-train separate
-wait $lane
+games=("$@")
+# A game's folder, and the overrides of every step (EXTRA: more of them, e.g. EXTRA=experiment=quick for a smoke run).
+folder() { echo "${OUT:-outputs/table3_cpu/$1}"; }
+common() { echo "game=$1 budget=cpu ${EXTRA:-}"; }
+
+train() {  # game model
+  local game=$1 m=$2 out resume=""
+  out=$(folder "$game")
+  [ -f "$out/$m/results.json" ] && { echo "done: $out/$m" >&2; return 0; }
+  [ -f "$out/$m/checkpoints/last.ckpt" ] && resume="ckpt_path=last"
+  python -m bc_lightning.train model="$m" $(common "$game") callbacks.progress_bar=null callbacks.algorithm1=null \
+    $resume hydra.run.dir="$out/$m" >&2
+}
+
 # WHICH=last evaluates the end of training instead of the best-validation checkpoint.
-ckpt() { python -c 'import json, sys; print(json.load(open(sys.argv[1]))["checkpoints"][sys.argv[2]])' "$out/$1/results.json" "${WHICH:-best}"; }
-[ -f "$out/evaluate/results.json" ] || python -m bc_lightning.evaluate $common \
-  checkpoints=[$(ckpt combined),$(ckpt cnn),$(ckpt separate)] hydra.run.dir=$out/evaluate
-# The clones at the controls (eval.driver=imitator): each clone's own score beside the player's on the
-# same seeds, to the first life loss (CLONE_EPISODES interpolatory episodes) and over full games.
-[ -f "$out/clone_drives/results.json" ] || python -m bc_lightning.evaluate $common eval.driver=imitator \
-  conditions=[interpolatory] eval.interpolatory.episodes=${CLONE_EPISODES:-12} eval.full_games=${FULL_GAMES:-5} \
-  checkpoints=[$(ckpt combined),$(ckpt cnn),$(ckpt separate)] hydra.run.dir=$out/clone_drives
-python -m bc_lightning.report $out
+ckpt() {  # folder model
+  python -c 'import json, sys; print(json.load(open(sys.argv[1]))["checkpoints"][sys.argv[2]])' \
+    "$1/$2/results.json" "${WHICH:-best}"
+}
+
+finish() {  # game: the joint evaluation, the clones at the controls, the report
+  local game=$1 out checkpoints
+  out=$(folder "$game")
+  checkpoints="checkpoints=[$(ckpt "$out" combined),$(ckpt "$out" cnn),$(ckpt "$out" separate)]"
+  [ -f "$out/evaluate/results.json" ] || python -m bc_lightning.evaluate $(common "$game") \
+    "$checkpoints" hydra.run.dir="$out/evaluate" >&2
+  # eval.driver=imitator: each clone's own score beside the player's on the same seeds, to the first
+  # life loss (CLONE_EPISODES interpolatory episodes) and over full games.
+  [ -f "$out/clone_drives/results.json" ] || python -m bc_lightning.evaluate $(common "$game") eval.driver=imitator \
+    conditions=[interpolatory] eval.interpolatory.episodes="${CLONE_EPISODES:-12}" eval.full_games="${FULL_GAMES:-5}" \
+    "$checkpoints" hydra.run.dir="$out/clone_drives" >&2
+  python -m bc_lightning.report "$out"
+}
+
+# Lane A tells lane B what it has done, one line per event, through the pipe between them; its own
+# runs log to stderr. If lane A fails, lane B finishes what it was told and the pipeline fails.
+lane_a() {
+  local game
+  for game in "${games[@]}"; do
+    python -m bc_lightning.generate $(common "$game") >&2
+    echo "data $game"
+    train "$game" combined
+    train "$game" cnn
+    echo "models $game"
+  done
+}
+lane_b() {
+  local event game
+  while read -r event game; do
+    case $event in
+      # </dev/null: the runs must not read lane A's events from this loop's stdin.
+      data) train "$game" separate </dev/null ;;
+      models) finish "$game" </dev/null ;;
+    esac
+  done
+}
+lane_a | lane_b
 exit
 }
