@@ -1,7 +1,8 @@
 # @package _global_
 # Seaquest on a 2-core CPU (budget=cpu). Sized from the paper's Table I: about 570 stacks per
 # trajectory. Training, at about 12 ms per training stack and epoch for the Combined VAE + CNN
-# lane (measured on Pong, bf16, one thread), is held to about 60 min: train stacks x epochs
+# lane (one thread; first measured on Pong in bf16 with AMX, and it holds in fp32 on AVX2, see
+# conf/budget/cpu.yaml), is held to about 60 min: train stacks x epochs
 # <= 290k. Evaluation, at about 200 steps/s, to about 10 min: episodes x 570 <= 60k per condition.
 # Trajectories cut from 300 to 30 (about 13.6k train stacks); epochs stay 20.
 # Measured with the shipped 1M-step player: 30 trajectories hold 13,249 stacks (442 per trajectory;
