@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from bc_lightning.config_checks import ConfigError, cli_errors, run_cli
+from bc_lightning.data.store import atomic_write_text
 from bc_lightning.games import GAMES, action_labels
 from bc_lightning.models import MODELS
 from bc_lightning.paper import TABLE1, TABLE3, names_player, player_phrase
@@ -313,7 +314,14 @@ def _protocol_cell(row: dict, notes: list[str]) -> str:
     return f"departs [{notes.index(row['label']) + 1}]"
 
 
-def markdown(rows: list[dict], warnings: list[str] = ()) -> str:
+#: The generated blocks of a report, in order. A hand-written page (results/table3.md) marks each
+#: with ``<!-- begin report:NAME -->`` ... ``<!-- end report:NAME -->`` and ``--into`` refreshes them.
+SECTIONS = ("rows", "headline", "sources")
+
+
+def sections(rows: list[dict], warnings: list[str] = (), folder: str | None = None) -> dict[str, str]:
+    """The report's generated blocks (see SECTIONS): the table with its departure notes; the headline
+    with the difficulty table; the files each row came from (relative to ``folder``), and what was left out."""
     clone = any("clone_full_game" in r for r in rows)
     head = ("| Game | Model | Weights | Interp. ours | Interp. paper | Extrap. ours | Extrap. paper | "
             "Train/val stacks (ours) | Train/val stacks (paper) | Player | Protocol |")
@@ -337,18 +345,43 @@ def markdown(rows: list[dict], warnings: list[str] = ()) -> str:
         )
     if notes:
         out += [""] + [f"[{i}] Departs from the paper: {lab}." for i, lab in enumerate(notes, 1)]
-    out += _headline_lines(headline([r for r in rows if r["game"] not in skipped]))
-    out += _difficulty_lines([r for r in rows if r["game"] not in skipped])
-    if skipped:
-        out += ["", f"Not run, no player available (nothing was substituted): {', '.join(skipped)}."]
     shown = [r for r in rows if r["game"] not in skipped]
+    top = _headline_lines(headline(shown)) + _difficulty_lines(shown)
+    if skipped:
+        top += ["", f"Not run, no player available (nothing was substituted): {', '.join(skipped)}."]
+    src: list[str] = []
     if shown:
-        out += ["", "Sources (evaluation; training run):", ""]
-        out += [f"- {r['game']} {r['model']}: {r['eval_source']}; {r.get('train_source', 'no training run found')}"
+        where = f", relative to `{folder}/`" if folder else ""
+        src += [f"Sources (evaluation; training run){where}:", ""]
+        src += [f"- {r['game']} {r['model']}: {r['eval_source']}; {r.get('train_source', 'no training run found')}"
                 for r in shown]
     if warnings:
-        out += ["", "Left out:", ""] + [f"- {w}" for w in warnings]
-    return "\n".join(out) + "\n"
+        src += ([""] if src else []) + ["Left out:", ""] + [f"- {w}" for w in warnings]
+    return {"rows": "\n".join(out), "headline": "\n".join(top).strip("\n"), "sources": "\n".join(src)}
+
+
+def markdown(rows: list[dict], warnings: list[str] = (), folder: str | None = None) -> str:
+    """The whole report page: its SECTIONS, one blank line apart."""
+    return "\n\n".join(b for b in sections(rows, warnings, folder).values() if b) + "\n"
+
+
+def _marker(name: str, end: bool = False) -> str:
+    return f"<!-- {'end' if end else 'begin'} report:{name} -->"
+
+
+def splice(page: str, blocks: dict[str, str]) -> str:
+    """``page`` with the text between each block's markers replaced by the block.
+
+    The hand-written prose around the markers is kept. A page that lacks a marker pair, or has it
+    twice or out of order, is a ConfigError naming the marker (nothing is written)."""
+    for name, block in blocks.items():
+        begin, end = _marker(name), _marker(name, end=True)
+        if page.count(begin) != 1 or page.count(end) != 1 or page.index(begin) > page.index(end):
+            raise ConfigError(f"the page needs one {begin!r} line and, after it, one {end!r} line, around the "
+                              f"generated {name} block: add them, or report without --into.")
+        i, j = page.index(begin) + len(begin), page.index(end)
+        page = page[:i] + "\n" + block + ("\n" if block else "") + page[j:]
+    return page
 
 
 def fig3(root: Path) -> tuple[Path, Path]:
@@ -388,15 +421,28 @@ def fig3(root: Path) -> tuple[Path, Path]:
     return png, cs
 
 
-def write_report(root: Path, weights: str = "best") -> tuple[Path, Path]:
-    """Write ``table3.md`` and ``table3.csv`` in ``root``; warnings about skipped results go to the log."""
+def write_report(root: Path, weights: str = "best", into: Path | None = None) -> tuple[Path, Path]:
+    """Write ``table3.md`` and ``table3.csv`` in ``root``; warnings about skipped results go to the log.
+
+    ``into``: a hand-written page whose marked blocks (SECTIONS) are refreshed instead, its prose
+    kept. It is checked before anything is written, and written in one step; when it is
+    ``root/table3.md`` itself, the plain page is not written over it. Returns (page, csv)."""
+    if into is not None and not into.is_file():
+        raise ConfigError(f"--into {str(into)!r} is not a file: give the page to refresh, e.g. results/table3.md.")
     rows, warns = collect(root, weights)
     for w in warns:
         log.warning(w)
     if not rows:
         raise FileNotFoundError(f"no {weights}-weights results below {root}" + (f" ({len(warns)} left out, see above)" if warns else ""))
     md, cs = root / "table3.md", root / "table3.csv"
-    md.write_text(markdown(rows, warns))
+    blocks = sections(rows, warns, root.name)
+    if into is not None:
+        page = splice(into.read_text(), blocks)
+    if into is None or into.resolve() != md.resolve():
+        md.write_text(markdown(rows, warns, root.name))
+    if into is not None:
+        atomic_write_text(into, page)
+        md = into
     keys = sorted({k for r in rows for k in r})
     with open(cs, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=keys)
@@ -412,6 +458,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--weights", choices=["best", "final", "any"], default="best",
                     help="which evaluations make the rows: of the best-validation checkpoint (default), of the "
                          "end of training, or the best available")
+    ap.add_argument("--into", type=Path, default=None,
+                    help="refresh the generated blocks of this hand-written page (its '<!-- begin report:NAME -->' "
+                         "... '<!-- end report:NAME -->' markers, NAME in " + ", ".join(SECTIONS) + "), keeping its prose")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s: %(message)s")
     with cli_errors():
@@ -422,7 +471,10 @@ def main(argv: list[str] | None = None) -> None:
             print(f"wrote {png} and {cs}")
             print(cs.read_text())
             return
-        md, _ = write_report(args.folder, args.weights)
+        md, cs = write_report(args.folder, args.weights, args.into)
+    if args.into is not None:
+        print(f"refreshed the {', '.join(SECTIONS)} blocks of {md}, and wrote {cs}")
+        return
     print(md.read_text())
 
 

@@ -1,9 +1,12 @@
 """The committed Table III is what ``report`` makes of the committed results.json files.
 
-``results/table3.md`` and ``table3.csv`` are edited by hand around generated blocks (the prose
-per game). This test rebuilds the report from the ``results/table3_<game>/`` folders alone and
-checks that its generated blocks (the rows and their departure notes, the headline and the
-difficulty table) and the CSV are unchanged, so no number in them can drift from its source file.
+``results/table3.md`` is prose written by hand around generated blocks, each between
+``<!-- begin report:NAME -->`` and ``<!-- end report:NAME -->`` markers (the rows and their
+departure notes; the headline and the difficulty table; the source files). This test rebuilds the
+report from the ``results/table3_<game>/`` folders alone, refreshes a copy of the page with it,
+and checks that the copy and the CSV are byte for byte the committed ones, so no number in them
+can drift from its source file. ``python -m bc_lightning.report results --into results/table3.md``
+refreshes the committed page the same way.
 """
 from __future__ import annotations
 
@@ -24,11 +27,11 @@ def test_committed_table3_is_what_report_makes_of_the_committed_results(tmp_path
     root = tmp_path / "results"
     for f in folders:
         shutil.copytree(f, root / f.name)
-    md, cs = write_report(root)
+    page = root / "table3.md"
+    shutil.copy(RESULTS / "table3.md", page)
+    md, cs = write_report(root, into=page)
+    assert md == page
     assert cs.read_text() == (RESULTS / "table3.csv").read_text()
-    fresh = md.read_text()
-    committed = (RESULTS / "table3.md").read_text()
-    head = fresh[fresh.index("| Game | Model |"):fresh.index("\n**Headline**")].strip()
-    assert head in committed, "the rows or their departure notes differ from the committed results"
-    headline = fresh[fresh.index("**Headline**"):fresh.index("\\* pooled")]
-    assert headline in committed, "the headline or the difficulty table differs from the committed results"
+    assert page.read_text() == (RESULTS / "table3.md").read_text(), (
+        "a generated block differs from what report makes of the committed results: "
+        "python -m bc_lightning.report results --into results/table3.md")

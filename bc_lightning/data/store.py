@@ -55,6 +55,12 @@ def _atomic_write_bytes(path: Path, write) -> None:
     os.replace(tmp, path)
 
 
+def atomic_write_text(path: Path, text: str) -> None:
+    """Replace ``path`` with ``text`` in one step: a kill leaves the old file or the new, never half of one."""
+    data = text.encode()
+    _atomic_write_bytes(path, lambda f: f.write(data))
+
+
 def atomic_write_json(path: Path, obj: dict) -> None:
     data = (json.dumps(obj, indent=1, sort_keys=True) + "\n").encode()
     _atomic_write_bytes(path, lambda f: f.write(data))
