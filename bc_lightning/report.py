@@ -275,6 +275,79 @@ def _difficulty_lines(rows: list[dict]) -> list[str]:
     return out
 
 
+def _label_parts(label: str) -> list[str]:
+    """A label's departures: its ``; ``-separated parts, not splitting inside parentheses."""
+    parts, depth, cur = [], 0, ""
+    for ch in label:
+        depth += (ch == "(") - (ch == ")")
+        if ch == ";" and depth == 0:
+            parts.append(cur.strip())
+            cur = ""
+        else:
+            cur += ch
+    return [p for p in parts + [cur.strip()] if p]
+
+
+#: The departures that only shrink the study (the protocol's sizes), as a label starts them.
+_SIZE_CUTS = ("trajectories ", "epochs ", "interpolatory episodes ", "extrapolatory episodes ")
+
+
+def _protocol_summary(label: str) -> str:
+    """A row's protocol in two words, from its label: ``full sizes`` or ``reduced`` (only the sizes
+    cut), else ``departs``; then the precision. A label written before labels named the player
+    (completed by report) cannot say the precision, so the cell says so rather than guess fp32."""
+    parts = _label_parts(label)
+    rest = [p for p in parts if not p.startswith(("player ", "precision "))]
+    sizes = "full sizes" if not rest else "reduced" if all(p.startswith(_SIZE_CUTS) for p in rest) else "departs"
+    precision = next((p.split()[1] for p in parts if p.startswith("precision ")), None)
+    if precision is None:
+        precision = "precision not recorded" if "named by report" in label else "fp32"
+    return f"{sizes}, {precision.removesuffix('-mixed').removesuffix('-true')}"
+
+
+def _summary_lines(rows: list[dict]) -> list[str]:
+    """One line per game: the three imitators' accuracy beside the paper's, the majority baseline,
+    the player's entropy and the clones' own full-game scores (the README's compact Table III)."""
+    by: dict[str, dict[str, dict]] = {}
+    for r in rows:
+        if "interpolatory_mean" in r:
+            by.setdefault(r["game"], {})[r["model"]] = r
+    out = ["| Game | Protocol | Combined VAE | Nature CNN | Separate VAE | Always the majority action | "
+           "Player entropy (bits) | Clones' full games: Combined / CNN / Separate vs player |",
+           "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    pooled = False
+    for g, m in sorted(by.items()):
+        any_row = next(iter(m.values()))
+        cells = []
+        for model in ("combined", "cnn", "separate"):
+            r, paper = m.get(model), TABLE3.get(g, {}).get(model)
+            ours = f"{r['interpolatory_mean']:.1f} / {r.get('extrapolatory_mean', float('nan')):.1f}" if r else "—"
+            cells.append(ours + (f" ({paper[0]} / {paper[1]})" if paper else ""))
+        maj = []
+        for c in ("interpolatory", "extrapolatory"):
+            if f"{c}_majority_mean" in any_row:
+                star = "*" if any_row.get(f"{c}_majority_pooled") else ""
+                pooled |= bool(star)
+                maj.append(f"{any_row[f'{c}_majority_mean']:.1f}{star}")
+        majority = f"{' / '.join(maj)} ({any_row['interpolatory_majority_action']})" if maj else "—"
+        ent = any_row.get("interpolatory_player_entropy_bits")
+        clones = ([m[k].get("clone_full_game") for k in ("combined", "cnn", "separate") if k in m], any_row.get("player_full_game"))
+        clone = (" / ".join("—" if v is None else f"{v:.1f}" for v in clones[0]) + f" vs {clones[1]:.1f}"
+                 if clones[1] is not None else "—")
+        out.append(f"| {g} | {_protocol_summary(any_row.get('label', ''))} | {' | '.join(cells)} | {majority} | "
+                   f"{'—' if ent is None else f'{ent:.2f}'} | {clone} |")
+    if pooled:
+        out += ["", "\\* pooled over steps (an evaluation that predates the per-episode baseline)."]
+    h = headline(rows)
+    if h["games"]:
+        out += ["", f"Headline (`python -m bc_lightning.report`): the Combined VAE is within ±3 points of the CNN in "
+                    f"both conditions in **{len(h['combined_within_3'])} of {len(h['games'])}** games (paper: "
+                    f"{len(h['paper_combined_within_3'])} of {len(h['paper_games'])}), and the Separate VAE is more "
+                    f"than 2 SE behind both in **{len(h['separate_behind'])} of {len(h['games'])}** (paper: "
+                    f"{len(h['paper_separate_behind'])} of {len(h['paper_games'])})."]
+    return out
+
+
 def _cell(row: dict, c: str) -> str:
     return f"{row[c + '_mean']:.1f} ± {row[c + '_se2']:.1f}" if c + "_mean" in row else "—"
 
@@ -314,9 +387,10 @@ def _protocol_cell(row: dict, notes: list[str]) -> str:
     return f"departs [{notes.index(row['label']) + 1}]"
 
 
-#: The generated blocks of a report, in order. A hand-written page (results/table3.md) marks each
-#: with ``<!-- begin report:NAME -->`` ... ``<!-- end report:NAME -->`` and ``--into`` refreshes them.
-SECTIONS = ("rows", "headline", "sources")
+#: The generated blocks of a report, in order. A hand-written page marks those it shows with
+#: ``<!-- begin report:NAME -->`` ... ``<!-- end report:NAME -->``, and ``--into`` refreshes them:
+#: results/table3.md the first three, the README the compact summary.
+SECTIONS = ("rows", "headline", "sources", "summary")
 
 
 def sections(rows: list[dict], warnings: list[str] = (), folder: str | None = None) -> dict[str, str]:
@@ -357,12 +431,14 @@ def sections(rows: list[dict], warnings: list[str] = (), folder: str | None = No
                 for r in shown]
     if warnings:
         src += ([""] if src else []) + ["Left out:", ""] + [f"- {w}" for w in warnings]
-    return {"rows": "\n".join(out), "headline": "\n".join(top).strip("\n"), "sources": "\n".join(src)}
+    return {"rows": "\n".join(out), "headline": "\n".join(top).strip("\n"), "sources": "\n".join(src),
+            "summary": "\n".join(_summary_lines(shown))}
 
 
 def markdown(rows: list[dict], warnings: list[str] = (), folder: str | None = None) -> str:
-    """The whole report page: its SECTIONS, one blank line apart."""
-    return "\n\n".join(b for b in sections(rows, warnings, folder).values() if b) + "\n"
+    """The whole report page: its SECTIONS but the summary (the same numbers, compact), one blank line apart."""
+    blocks = sections(rows, warnings, folder)
+    return "\n\n".join(blocks[k] for k in SECTIONS if k != "summary" and blocks[k]) + "\n"
 
 
 def _marker(name: str, end: bool = False) -> str:
@@ -370,17 +446,22 @@ def _marker(name: str, end: bool = False) -> str:
 
 
 def splice(page: str, blocks: dict[str, str]) -> str:
-    """``page`` with the text between each block's markers replaced by the block.
+    """``page`` with the text between each marked block's markers replaced by that block.
 
-    The hand-written prose around the markers is kept. A page that lacks a marker pair, or has it
-    twice or out of order, is a ConfigError naming the marker (nothing is written)."""
-    for name, block in blocks.items():
+    Blocks the page does not mark are left out; the hand-written prose around the markers is
+    kept. A page that marks none of them, or has a marker without its partner, twice or out of
+    order, is a ConfigError naming the marker (nothing is written)."""
+    marked = [n for n in blocks if _marker(n) in page or _marker(n, end=True) in page]
+    if not marked:
+        raise ConfigError(f"the page marks no generated block: put '<!-- begin report:NAME -->' and "
+                          f"'<!-- end report:NAME -->' lines around one (NAME: {', '.join(blocks)}), or report without --into.")
+    for name in marked:
         begin, end = _marker(name), _marker(name, end=True)
         if page.count(begin) != 1 or page.count(end) != 1 or page.index(begin) > page.index(end):
             raise ConfigError(f"the page needs one {begin!r} line and, after it, one {end!r} line, around the "
                               f"generated {name} block: add them, or report without --into.")
         i, j = page.index(begin) + len(begin), page.index(end)
-        page = page[:i] + "\n" + block + ("\n" if block else "") + page[j:]
+        page = page[:i] + "\n" + blocks[name] + ("\n" if blocks[name] else "") + page[j:]
     return page
 
 
@@ -421,34 +502,48 @@ def fig3(root: Path) -> tuple[Path, Path]:
     return png, cs
 
 
-def write_report(root: Path, weights: str = "best", into: Path | None = None) -> tuple[Path, Path]:
-    """Write ``table3.md`` and ``table3.csv`` in ``root``; warnings about skipped results go to the log.
-
-    ``into``: a hand-written page whose marked blocks (SECTIONS) are refreshed instead, its prose
-    kept. It is checked before anything is written, and written in one step; when it is
-    ``root/table3.md`` itself, the plain page is not written over it. Returns (page, csv)."""
-    if into is not None and not into.is_file():
-        raise ConfigError(f"--into {str(into)!r} is not a file: give the page to refresh, e.g. results/table3.md.")
+def _collect_or_fail(root: Path, weights: str) -> tuple[list[dict], list[str]]:
     rows, warns = collect(root, weights)
     for w in warns:
         log.warning(w)
     if not rows:
         raise FileNotFoundError(f"no {weights}-weights results below {root}" + (f" ({len(warns)} left out, see above)" if warns else ""))
-    md, cs = root / "table3.md", root / "table3.csv"
-    blocks = sections(rows, warns, root.name)
-    if into is not None:
-        page = splice(into.read_text(), blocks)
-    if into is None or into.resolve() != md.resolve():
-        md.write_text(markdown(rows, warns, root.name))
-    if into is not None:
-        atomic_write_text(into, page)
-        md = into
+    return rows, warns
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
     keys = sorted({k for r in rows for k in r})
-    with open(cs, "w", newline="") as f:
+    with open(path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=keys)
         w.writeheader()
         w.writerows(rows)
+
+
+def write_report(root: Path, weights: str = "best") -> tuple[Path, Path]:
+    """Write ``table3.md`` and ``table3.csv`` in ``root``; warnings about skipped results go to the log."""
+    rows, warns = _collect_or_fail(root, weights)
+    md, cs = root / "table3.md", root / "table3.csv"
+    md.write_text(markdown(rows, warns, root.name))
+    _write_csv(cs, rows)
     return md, cs
+
+
+def refresh_pages(root: Path, pages: list[Path], weights: str = "best") -> Path:
+    """Refresh the marked blocks (SECTIONS) of hand-written ``pages`` (results/table3.md, the README)
+    from the results below ``root``, keeping their prose, and write ``root/table3.csv``; no plain
+    ``table3.md`` is written. Every page is checked before anything is written, and each is
+    replaced in one step. Returns the CSV's path."""
+    for page in pages:
+        if not page.is_file():
+            raise ConfigError(f"--into {str(page)!r} is not a file: give the page to refresh, e.g. results/table3.md.")
+    rows, warns = _collect_or_fail(root, weights)
+    blocks = sections(rows, warns, root.name)
+    refreshed = {page: splice(page.read_text(), blocks) for page in pages}
+    cs = root / "table3.csv"
+    _write_csv(cs, rows)
+    for page, text in refreshed.items():
+        atomic_write_text(page, text)
+    return cs
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -458,9 +553,10 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--weights", choices=["best", "final", "any"], default="best",
                     help="which evaluations make the rows: of the best-validation checkpoint (default), of the "
                          "end of training, or the best available")
-    ap.add_argument("--into", type=Path, default=None,
-                    help="refresh the generated blocks of this hand-written page (its '<!-- begin report:NAME -->' "
-                         "... '<!-- end report:NAME -->' markers, NAME in " + ", ".join(SECTIONS) + "), keeping its prose")
+    ap.add_argument("--into", type=Path, action="append", default=[],
+                    help="instead of table3.md, refresh the generated blocks of this hand-written page (its "
+                         "'<!-- begin report:NAME -->' ... '<!-- end report:NAME -->' markers, NAME in "
+                         + ", ".join(SECTIONS) + "), keeping its prose; may be given more than once")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s: %(message)s")
     with cli_errors():
@@ -471,10 +567,11 @@ def main(argv: list[str] | None = None) -> None:
             print(f"wrote {png} and {cs}")
             print(cs.read_text())
             return
-        md, cs = write_report(args.folder, args.weights, args.into)
-    if args.into is not None:
-        print(f"refreshed the {', '.join(SECTIONS)} blocks of {md}, and wrote {cs}")
-        return
+        if args.into:
+            cs = refresh_pages(args.folder, args.into, args.weights)
+            print(f"refreshed the generated blocks of {', '.join(map(str, args.into))}, and wrote {cs}")
+            return
+        md, _ = write_report(args.folder, args.weights)
     print(md.read_text())
 
 

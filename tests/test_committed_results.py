@@ -5,8 +5,8 @@
 departure notes; the headline and the difficulty table; the source files). This test rebuilds the
 report from the ``results/table3_<game>/`` folders alone, refreshes a copy of the page with it,
 and checks that the copy and the CSV are byte for byte the committed ones, so no number in them
-can drift from its source file. ``python -m bc_lightning.report results --into results/table3.md``
-refreshes the committed page the same way.
+can drift from its source file. ``python -m bc_lightning.report results --into results/table3.md --into README.md``
+refreshes the committed pages the same way (the README shows the compact summary block).
 """
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from bc_lightning.report import write_report
+from bc_lightning.report import refresh_pages
 
 RESULTS = Path(__file__).resolve().parents[1] / "results"
 
@@ -27,11 +27,13 @@ def test_committed_table3_is_what_report_makes_of_the_committed_results(tmp_path
     root = tmp_path / "results"
     for f in folders:
         shutil.copytree(f, root / f.name)
-    page = root / "table3.md"
-    shutil.copy(RESULTS / "table3.md", page)
-    md, cs = write_report(root, into=page)
-    assert md == page
+    pages = [tmp_path / "table3.md", tmp_path / "README.md"]
+    shutil.copy(RESULTS / "table3.md", pages[0])
+    shutil.copy(RESULTS.parent / "README.md", pages[1])
+    cs = refresh_pages(root, pages)
     assert cs.read_text() == (RESULTS / "table3.csv").read_text()
-    assert page.read_text() == (RESULTS / "table3.md").read_text(), (
-        "a generated block differs from what report makes of the committed results: "
-        "python -m bc_lightning.report results --into results/table3.md")
+    fix = "python -m bc_lightning.report results --into results/table3.md --into README.md"
+    assert pages[0].read_text() == (RESULTS / "table3.md").read_text(), (
+        f"a generated block of results/table3.md differs from what report makes of the committed results: {fix}")
+    assert pages[1].read_text() == (RESULTS.parent / "README.md").read_text(), (
+        f"the README's Table III summary differs from what report makes of the committed results: {fix}")

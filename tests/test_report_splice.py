@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 
 import pytest
 
 from bc_lightning.config_checks import ConfigError
-from bc_lightning.report import SECTIONS, splice
+from bc_lightning.report import SECTIONS, _protocol_summary, refresh_pages, splice
 
 PAGE = """# My table
 
@@ -33,6 +34,12 @@ def test_splice_replaces_only_what_lies_between_the_markers():
     assert splice(out, {"rows": "| a |\n| b |", "headline": "**Headline** new"}) == out
 
 
+def test_blocks_a_page_does_not_mark_are_left_out_and_a_page_marking_none_is_refused():
+    assert splice(PAGE, {"rows": "r", "headline": "h", "summary": "s"}) == splice(PAGE, {"rows": "r", "headline": "h"})
+    with pytest.raises(ConfigError, match="marks no generated block.*NAME: rows, summary"):
+        splice("# prose only\n", {"rows": "r", "summary": "s"})
+
+
 @pytest.mark.parametrize("page", [
     PAGE.replace("<!-- end report:rows -->\n", ""),                       # no end marker
     PAGE + "<!-- begin report:rows -->\n",                                 # twice
@@ -44,8 +51,44 @@ def test_a_page_without_one_ordered_marker_pair_is_refused_by_name(page):
         splice(page, {"rows": "x"})
 
 
-def test_the_sections_are_the_three_the_committed_page_marks():
-    assert SECTIONS == ("rows", "headline", "sources")
+def test_the_sections_are_those_the_committed_pages_mark():
+    assert SECTIONS == ("rows", "headline", "sources", "summary")
+
+
+@pytest.mark.parametrize("label, cell", [
+    ("player p (paper: SB2 zoo v1.4 DQN; named by report from the player record: the files' label predates naming it)",
+     "full sizes, precision not recorded"),
+    ("trajectories 18 (paper 300); epochs 10 (paper 20); player p (paper: SB2 zoo v1.4 DQN)", "reduced, fp32"),
+    ("trajectories 48 (paper 300); precision bf16-mixed (paper fp32); player p (paper: SB2 zoo v1.4 DQN)", "reduced, bf16"),
+    ("batch size 64 (paper 32); interpolatory episodes 12 (paper 300); player p (paper: x)", "departs, fp32"),
+    ("player p (paper: SB2 zoo v1.4 DQN)", "full sizes, fp32"),
+])
+def test_the_summary_names_the_protocol_from_the_label_and_never_guesses_an_unrecorded_precision(label, cell):
+    assert _protocol_summary(label) == cell
+
+
+def _evaluation(root, game="Breakout"):
+    cond = {"mean": 0.8, "se2": 0.01, "episodes": 300}
+    (root / "eval").mkdir(parents=True)
+    (root / "eval" / "results.json").write_text(json.dumps(
+        {"game": game, "player": {"name": "p"}, "label": "player p (paper: SB2 zoo v1.4 DQN)",
+         "imitators": {m: {"model": m, "checkpoint": f"/x/{m}/best-epoch01.ckpt", "weights": "best", "epoch": 1,
+                           "interpolatory": cond, "extrapolatory": cond} for m in ("combined", "cnn", "separate")}}))
+
+
+def test_refreshing_two_pages_checks_both_before_writing_either(tmp_path):
+    root = tmp_path / "results"
+    _evaluation(root)
+    good, bad = tmp_path / "good.md", tmp_path / "bad.md"
+    good.write_text(PAGE)
+    bad.write_text(PAGE.replace("<!-- end report:rows -->", ""))
+    with pytest.raises(ConfigError, match="report:rows"):
+        refresh_pages(root, [good, bad])
+    assert good.read_text() == PAGE and not (root / "table3.csv").exists()
+    cs = refresh_pages(root, [good])
+    text = good.read_text()
+    assert "| Breakout | combined | best | 80.0 ± 1.0 | 85.8 |" in text and "Prose between, kept." in text
+    assert "**Headline**" in text and cs.is_file() and not (root / "table3.md").exists()
 
 
 def test_into_a_missing_page_is_one_line_and_writes_nothing(tmp_path):
