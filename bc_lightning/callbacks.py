@@ -188,8 +188,6 @@ class SyntheticFrames(L.Callback):
     def on_fit_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
         if not trainer.is_global_zero or not hasattr(pl_module, "decoder") or trainer.datamodule is None:
             return
-        import matplotlib.pyplot as plt
-
         from bc_lightning.games import action_labels
         from bc_lightning.synthesize import synthetic_frames_figure
 
@@ -202,5 +200,4 @@ class SyntheticFrames(L.Callback):
             exp = getattr(lg, "experiment", None)
             if hasattr(exp, "add_figure"):
                 exp.add_figure("synthetic/frames", fig, global_step=trainer.global_step)
-        plt.close(fig)
         log.info("synthetic frames: %s", path)

@@ -270,6 +270,7 @@ def test_figures_leave_the_matplotlib_backend_alone(tmp_path):
     import matplotlib
 
     from bc_lightning.evaluation.algorithm1 import confusion_figure
+    from bc_lightning.identification.report import accuracy_figure, matrix_figure
     from bc_lightning.synthesize import stack_grid, traversal_figure
 
     matplotlib.use("svg")  # whatever the user chose
@@ -279,8 +280,11 @@ def test_figures_leave_the_matplotlib_backend_alone(tmp_path):
         frames = np.random.default_rng(0).random((2, 4, 84, 84)).astype(np.float32)
         stack_grid(frames, ["a", "b"], tmp_path / "s.png", "s")
         traversal_figure(frames, ["NOOP", "FIRE"], np.array([-1.0, 1.0]), tmp_path / "t.png", "t")
+        matrix_figure(np.eye(2), ["p1", "p2"], "m", "x", "y", normalise=True).savefig(tmp_path / "m.png")
+        accuracy_figure({"lengths": [1, "full"], "methods": {"clone": "clone"}, "accuracy": {"clone": {"1": 0.5, "full": 1.0}},
+                         "chance": 0.5, "K": 2, "game": "Breakout", "heldout": {"trajectories": 4}}).savefig(tmp_path / "a.png")
         assert matplotlib.get_backend().lower() == "svg"
-        for name in ("c.png", "s.png", "t.png"):
+        for name in ("c.png", "s.png", "t.png", "m.png", "a.png"):
             assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     finally:
         matplotlib.use("Agg")

@@ -9,21 +9,20 @@ from pathlib import Path
 import numpy as np
 
 
-def _plt():
-    import matplotlib
+def _figure(width: float, height: float):
+    """A bare Figure and its axes: not pyplot, so the user's backend is never switched and no
+    figure stays in a global registry (this runs inside library calls and notebooks)."""
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+    fig = Figure(figsize=(width, height), dpi=110)
+    return fig, fig.subplots()
 
 
 def accuracy_figure(result: dict):
     """Identification accuracy (%) against steps observed, one line per method, chance dashed."""
-    plt = _plt()
     lengths = result["lengths"]
     x = np.arange(len(lengths))
-    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=110)
+    fig, ax = _figure(6.4, 4.0)
     for m, desc in result["methods"].items():
         ax.plot(x, [100 * result["accuracy"][m][str(n)] for n in lengths], "o-", label=desc, lw=1.5, ms=4)
     ax.axhline(100 * result["chance"], color="k", ls="--", lw=1, label=f"chance 1/{result['K']}")
@@ -41,12 +40,11 @@ def accuracy_figure(result: dict):
 
 def matrix_figure(mat, names: list[str], title: str, xlabel: str, ylabel: str, *, normalise: bool, fmt: str = "{:.2f}"):
     """A K x K heat map with its numbers; rows normalised to sum 1 when ``normalise``."""
-    plt = _plt()
     m = np.asarray(mat, float)
     if normalise:
         m = m / np.maximum(m.sum(1, keepdims=True), 1e-12)
     k = len(names)
-    fig, ax = plt.subplots(figsize=(3.0 + 0.8 * k, 2.6 + 0.7 * k), dpi=110)
+    fig, ax = _figure(3.0 + 0.8 * k, 2.6 + 0.7 * k)
     im = ax.imshow(m, vmin=0, vmax=1, cmap="viridis")
     ax.set_xticks(range(k), names, rotation=45, ha="right", fontsize=7)
     ax.set_yticks(range(k), names, fontsize=7)
