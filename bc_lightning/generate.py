@@ -22,7 +22,7 @@ def generate(cfg: DictConfig) -> dict:
 
     from bc_lightning.data.dataset_builder import ensure_dataset
     from bc_lightning.data.protocol import Protocol
-    from bc_lightning.players.base import skill_test_failure
+    from bc_lightning.players.player_interface import skill_test_failure
 
     log.info("run folder: %s", cfg.paths.output_dir)
     player = instantiate(cfg.player)

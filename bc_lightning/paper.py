@@ -146,7 +146,7 @@ def player_deviation(cfg, player=None) -> str | None:
     can load is, so every label names the player.
     """
     # Imported here, not at the top: the players package imports torch, and report reads this module only for its tables.
-    from bc_lightning.players.base import skill_test_failure
+    from bc_lightning.players.player_interface import skill_test_failure
 
     if player is not None and getattr(player, "paper_player", False):
         return None

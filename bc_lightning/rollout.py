@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bc_lightning.envs import LockstepEnv
-from bc_lightning.players.base import Player, act_keyed
+from bc_lightning.players.player_interface import Player, act_keyed
 
 log = logging.getLogger(__name__)
 

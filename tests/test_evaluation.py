@@ -270,7 +270,7 @@ def test_figures_leave_the_matplotlib_backend_alone(tmp_path):
     import matplotlib
 
     from bc_lightning.evaluation.algorithm1 import confusion_figure
-    from bc_lightning.identification.report import accuracy_figure, matrix_figure
+    from bc_lightning.identification.identify_outputs import accuracy_figure, matrix_figure
     from bc_lightning.synthesize import stack_grid, traversal_figure
 
     matplotlib.use("svg")  # whatever the user chose

@@ -29,7 +29,7 @@ from bc_lightning.models import (
     get_model_class,
     load_imitator,
 )
-from bc_lightning.models.base import ADAM_EPS, GRID_HEADER_PX, CosineToZero, make_recon_grid
+from bc_lightning.models.imitator_module import ADAM_EPS, GRID_HEADER_PX, CosineToZero, make_recon_grid
 from bc_lightning.models.blocks import (
     Decoder,
     Encoder,
@@ -424,7 +424,7 @@ def test_combined_trains_logs_and_decays_lr(tmp_path: Path) -> None:
     assert trainer.lr_scheduler_configs[0].interval == "step"
     assert opt.param_groups[0]["lr"] == pytest.approx(0.0, abs=1e-12)  # 4 steps, decayed to 0
     assert [t for t, _, _ in logger.images] == ["val/reconstructions"] * 2
-    from bc_lightning.models.base import GRID_HEADER_PX
+    from bc_lightning.models.imitator_module import GRID_HEADER_PX
 
     # the 4 samples of the first val batch, under the header naming input and reconstruction
     assert logger.images[0][1] == (1, GRID_HEADER_PX + 4 * 86 + 2, 8 * 86 + 2)

@@ -26,7 +26,7 @@ from bc_lightning.data.store import (
 )
 from bc_lightning.envs import make_vec_env
 from bc_lightning.games import check_game, n_actions
-from bc_lightning.players.base import Player, check_player_fits
+from bc_lightning.players.player_interface import Player, check_player_fits
 from bc_lightning.progress import progress
 from bc_lightning.rollout import rollout
 

@@ -17,7 +17,7 @@ from bc_lightning.evaluation.algorithm1 import (
     write_per_episode_csv,
 )
 from bc_lightning.games import action_labels
-from bc_lightning.players.base import Player
+from bc_lightning.players.player_interface import Player
 
 log = logging.getLogger(__name__)
 

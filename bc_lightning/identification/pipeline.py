@@ -126,9 +126,9 @@ def run_identification(cfg: DictConfig) -> dict:
     from bc_lightning.evaluate import training_seeds
     from bc_lightning.evaluation.algorithm1 import Condition, check_seeds, evaluate
     from bc_lightning.games import check_game, n_actions
-    from bc_lightning.identification import report
+    from bc_lightning.identification import identify_outputs
     from bc_lightning.models import load_imitator
-    from bc_lightning.players.base import check_player_fits
+    from bc_lightning.players.player_interface import check_player_fits
     from bc_lightning.data.datamodule_factory import build_datamodule
 
     t_start = time.time()
@@ -297,7 +297,7 @@ def run_identification(cfg: DictConfig) -> dict:
         "seed": int(cfg.seed),
         "wall_times": walls,
     }
-    report.write_outputs(result, out_dir, [e.name for e in roster], game)
+    identify_outputs.write_outputs(result, out_dir, [e.name for e in roster], game)
     return result
 
 

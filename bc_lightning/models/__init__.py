@@ -15,7 +15,7 @@ from pathlib import Path
 import torch
 
 from bc_lightning.checkpoint_io import load_checkpoint
-from bc_lightning.models.base import ImitatorModule
+from bc_lightning.models.imitator_module import ImitatorModule
 from bc_lightning.models.cnn import CNNImitator
 from bc_lightning.models.combined import CombinedVAE
 from bc_lightning.models.separate import SeparateVAE, StageCheckpoint

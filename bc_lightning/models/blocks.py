@@ -2,7 +2,7 @@
 
 All tensors are channels-first (PyTorch). The paper's shapes are channels-last, so the paper's
 84x84x4 input is our (N, 4, 84, 84). Every block takes float32 input already scaled to [0, 1]
-(see :meth:`bc_lightning.models.base.ImitatorModule.scale`) and never scales by itself.
+(see :meth:`bc_lightning.models.imitator_module.ImitatorModule.scale`) and never scales by itself.
 
 Padding follows TensorFlow's "same" rule exactly, because the authors' trained weights
 (``paper/weights/``) only fit that sampling grid:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from torch import Tensor
 
-from bc_lightning.models.base import Batch, ImitatorModule
+from bc_lightning.models.imitator_module import Batch, ImitatorModule
 from bc_lightning.models.blocks import NatureCNN, kernel_l2
 from bc_lightning.models.losses import prediction_loss
 

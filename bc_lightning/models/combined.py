@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from torch import Tensor
 
-from bc_lightning.models.base import Batch, VAEImitatorModule
+from bc_lightning.models.imitator_module import Batch, VAEImitatorModule
 from bc_lightning.models.blocks import kernel_l2
 from bc_lightning.models.losses import kl_divergence, prediction_loss, recon_bce
 

@@ -20,7 +20,7 @@ import torch
 from lightning.pytorch.callbacks import Callback
 from torch import Tensor
 
-from bc_lightning.models.base import Batch, CosineToZero, VAEImitatorModule, make_adam
+from bc_lightning.models.imitator_module import Batch, CosineToZero, VAEImitatorModule, make_adam
 from bc_lightning.models.blocks import kernel_l2, sample_z
 from bc_lightning.models.losses import kl_divergence, prediction_loss, recon_bce
 

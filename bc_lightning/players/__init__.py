@@ -1,6 +1,6 @@
 """Players: the one Player interface, the one pickle-free loader and the three sources (file, hub, embedded)."""
 
-from bc_lightning.players.base import (
+from bc_lightning.players.player_interface import (
     Player,
     PlayerLoadError,
     RandomPlayer,

@@ -18,7 +18,7 @@ import torch
 from torch import nn
 
 from bc_lightning.games import check_game, n_actions
-from bc_lightning.players.base import PlayerLoadError, check_player_fits
+from bc_lightning.players.player_interface import PlayerLoadError, check_player_fits
 from bc_lightning.utils import sha256_file
 
 log = logging.getLogger(__name__)

@@ -22,7 +22,7 @@ from bc_lightning.cpu_bf16 import warn_if_bf16_is_slow
 from bc_lightning.env_rules import PAPER_RULES
 from bc_lightning.envs import make_sb3_vec_env
 from bc_lightning.games import check_game, n_actions
-from bc_lightning.players.base import PlayerLoadError, RandomPlayer
+from bc_lightning.players.player_interface import PlayerLoadError, RandomPlayer
 from bc_lightning.players.loader import load_player
 from bc_lightning.players.sb3_zip import read_member_weights, read_sb3_zip
 from bc_lightning.players.score import action_distribution, play_games, score_player

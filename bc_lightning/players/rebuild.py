@@ -22,7 +22,7 @@ import re
 import torch
 from torch import nn
 
-from bc_lightning.players.base import PlayerLoadError
+from bc_lightning.players.player_interface import PlayerLoadError
 from bc_lightning.players.networks import NATURE_STRIDES, NatureCNN, SB3Greedy, mlp
 from bc_lightning.players.sb3_zip import TRUST_HINT, SB3Zip
 

@@ -25,7 +25,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from bc_lightning.players.base import PlayerLoadError
+from bc_lightning.players.player_interface import PlayerLoadError
 from bc_lightning.players.networks import NATURE_STRIDES, SB2DuelingDQN, SB2NatureCNN, sb2_hidden
 
 PICKLE_MAGIC = (b"\x80\x02", b"\x80\x03", b"\x80\x04", b"\x80\x05")

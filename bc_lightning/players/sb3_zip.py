@@ -19,7 +19,7 @@ from pathlib import Path
 
 import torch
 
-from bc_lightning.players.base import PlayerLoadError
+from bc_lightning.players.player_interface import PlayerLoadError
 
 TRUST_HINT = "if you trust this file, player.trust_pickle=true loads it with SB3's own (pickle) loader"
 

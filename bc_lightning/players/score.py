@@ -6,7 +6,7 @@ import numpy as np
 
 from bc_lightning.env_rules import PAPER_RULES
 from bc_lightning.envs import check_sticky_p, make_sb3_vec_env
-from bc_lightning.players.base import Player, act_keyed
+from bc_lightning.players.player_interface import Player, act_keyed
 
 
 def play_games(

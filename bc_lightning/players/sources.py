@@ -12,7 +12,7 @@ import re
 from pathlib import Path
 
 from bc_lightning.games import check_game
-from bc_lightning.players.base import PlayerLoadError
+from bc_lightning.players.player_interface import PlayerLoadError
 from bc_lightning.players.loader import FilePlayer, load_player
 
 log = logging.getLogger(__name__)
