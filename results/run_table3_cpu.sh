@@ -14,6 +14,8 @@
 #           has trained that game's other two, the joint evaluation, the clone drives and the report.
 # Each game's results are the same bytes as when it runs alone: only the order of the runs changes.
 # Each game goes to outputs/table3_cpu/<Game>; OUT names the folder instead, for a single game.
+# LANES=1 runs one step at a time instead (all of lane A's steps, then lane B's), to leave the
+# other core to other work.
 #
 # Every step resumes: re-run the script after a kill (a finished training is not repeated).
 # Stop it with Ctrl-C (or SIGTERM to its process group): each training saves last.ckpt first.
@@ -26,6 +28,7 @@ set -euo pipefail
   echo "OUT=$OUT names one game's folder, but $# games were given: unset OUT (each game goes to outputs/table3_cpu/<Game>)" >&2
   exit 2
 }
+case ${LANES:-2} in 1|2) ;; *) echo "LANES=$LANES: give 1 (one run at a time, beside other work) or 2 (the default)" >&2; exit 2 ;; esac
 games=("$@")
 # A game's folder, and the overrides of every step (EXTRA: more of them, e.g. EXTRA=experiment=quick for a smoke run).
 folder() { echo "${OUT:-outputs/table3_cpu/$1}"; }
@@ -82,6 +85,12 @@ lane_b() {
     esac
   done
 }
-lane_a | lane_b
+if [ "${LANES:-2}" = 1 ]; then
+  # One core: all of lane A, then lane B, one run at a time (e.g. beside a player training).
+  events=$(lane_a)
+  lane_b <<<"$events"
+else
+  lane_a | lane_b
+fi
 exit
 }

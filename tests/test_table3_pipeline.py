@@ -95,6 +95,26 @@ def test_two_games_run_as_a_pipeline_in_two_lanes(tmp_path):
     assert (tmp_path / "outputs/table3_cpu/Pong/clone_drives/results.json").is_file()
 
 
+def test_one_lane_runs_one_step_at_a_time_and_every_step(tmp_path):
+    r, events = _run(tmp_path, "BeamRider", "Pong", LANES="1")
+    assert r.returncode == 0, r.stderr
+    running = peak = 0
+    for event, _, _, _ in sorted(events, key=lambda e: e[1]):
+        running += {"start": 1, "end": -1, "fail": -1}[event]
+        peak = max(peak, running)
+    assert peak == 1
+    # The same runs as with two lanes, only in another order.
+    (tmp_path / "two").mkdir()
+    _, two_lanes = _run(tmp_path / "two", "BeamRider", "Pong")
+    assert sorted(w for e, _, w, _ in events if e == "end") == sorted(w for e, _, w, _ in two_lanes if e == "end")
+
+
+def test_a_lane_count_other_than_one_or_two_is_refused_before_any_run(tmp_path):
+    r, events = _run(tmp_path, "Pong", LANES="3")
+    assert r.returncode == 2 and events == []
+    assert r.stderr.strip() == "LANES=3: give 1 (one run at a time, beside other work) or 2 (the default)"
+
+
 def test_a_rerun_repeats_no_finished_step_and_resumes_a_stopped_training(tmp_path):
     r, _ = _run(tmp_path, "Qbert")
     assert r.returncode == 0, r.stderr
