@@ -14,8 +14,8 @@
 #           has trained that game's other two, the joint evaluation, the clone drives and the report.
 # Each game's results are the same bytes as when it runs alone: only the order of the runs changes.
 # Each game goes to outputs/table3_cpu/<Game>; OUT names the folder instead, for a single game.
-# LANES=1 runs one step at a time instead (all of lane A's steps, then lane B's), to leave the
-# other core to other work.
+# LANES=1 runs one step at a time instead, a whole game before the next, to leave the other core
+# to other work.
 #
 # Every step resumes: re-run the script after a kill (a finished training is not repeated).
 # Stop it with Ctrl-C (or SIGTERM to its process group): each training saves last.ckpt first.
@@ -86,9 +86,12 @@ lane_b() {
   done
 }
 if [ "${LANES:-2}" = 1 ]; then
-  # One core: all of lane A, then lane B, one run at a time (e.g. beside a player training).
-  events=$(lane_a)
-  lane_b <<<"$events"
+  # One core, one run at a time (e.g. beside a player training), game by game: lane A's steps of a
+  # game, then its lane-B steps, then the next game. The subshell keeps games=(...) to itself.
+  for game in "${games[@]}"; do
+    events=$(games=("$game"); lane_a)
+    lane_b <<<"$events"
+  done
 else
   lane_a | lane_b
 fi

@@ -95,7 +95,7 @@ def test_two_games_run_as_a_pipeline_in_two_lanes(tmp_path):
     assert (tmp_path / "outputs/table3_cpu/Pong/clone_drives/results.json").is_file()
 
 
-def test_one_lane_runs_one_step_at_a_time_and_every_step(tmp_path):
+def test_one_lane_runs_one_step_at_a_time_game_by_game_and_every_step(tmp_path):
     r, events = _run(tmp_path, "BeamRider", "Pong", LANES="1")
     assert r.returncode == 0, r.stderr
     running = peak = 0
@@ -103,6 +103,8 @@ def test_one_lane_runs_one_step_at_a_time_and_every_step(tmp_path):
         running += {"start": 1, "end": -1, "fail": -1}[event]
         peak = max(peak, running)
     assert peak == 1
+    # A whole game, then the next.
+    assert _time(events, "end", "report BeamRider -") < _time(events, "start", "generate Pong -")
     # The same runs as with two lanes, only in another order.
     (tmp_path / "two").mkdir()
     _, two_lanes = _run(tmp_path / "two", "BeamRider", "Pong")
