@@ -288,6 +288,9 @@ def _label_parts(label: str) -> list[str]:
     return [p for p in parts + [cur.strip()] if p]
 
 
+#: How report says it named a player that an old label omits (written by _with_player, read by _protocol_summary).
+NAMED_BY_REPORT = "named by report from the player record: the files' label predates naming it"
+
 #: The departures that only shrink the study (the protocol's sizes), as a label starts them.
 _SIZE_CUTS = ("trajectories ", "epochs ", "interpolatory episodes ", "extrapolatory episodes ")
 
@@ -301,11 +304,11 @@ def _protocol_summary(label: str) -> str:
     sizes = "full sizes" if not rest else "reduced" if all(p.startswith(_SIZE_CUTS) for p in rest) else "departs"
     precision = next((p.split()[1] for p in parts if p.startswith("precision ")), None)
     if precision is None:
-        precision = "precision not recorded" if "named by report" in label else "fp32"
+        precision = "precision not recorded" if NAMED_BY_REPORT in label else "fp32"
     return f"{sizes}, {precision.removesuffix('-mixed').removesuffix('-true')}"
 
 
-def _summary_lines(rows: list[dict]) -> list[str]:
+def _summary_lines(rows: list[dict], h: dict) -> list[str]:
     """One line per game: the three imitators' accuracy beside the paper's, the majority baseline,
     the player's entropy and the clones' own full-game scores (the README's compact Table III)."""
     by: dict[str, dict[str, dict]] = {}
@@ -338,7 +341,6 @@ def _summary_lines(rows: list[dict]) -> list[str]:
                    f"{'—' if ent is None else f'{ent:.2f}'} | {clone} |")
     if pooled:
         out += ["", "\\* pooled over steps (an evaluation that predates the per-episode baseline)."]
-    h = headline(rows)
     if h["games"]:
         out += ["", f"Headline (`python -m bc_lightning.report`): the Combined VAE is within ±3 points of the CNN in "
                     f"both conditions in **{len(h['combined_within_3'])} of {len(h['games'])}** games (paper: "
@@ -371,7 +373,7 @@ def _with_player(label: str, player: str | None, failing: str | None = None) -> 
     stays unnamed.
     """
     if player and not names_player(label):
-        named = player_phrase(player, failing, "named by report from the player record: the files' label predates naming it")
+        named = player_phrase(player, failing, NAMED_BY_REPORT)
         label = f"{label}; {named}" if label else named
     return label
 
@@ -420,7 +422,8 @@ def sections(rows: list[dict], warnings: list[str] = (), folder: str | None = No
     if notes:
         out += [""] + [f"[{i}] Departs from the paper: {lab}." for i, lab in enumerate(notes, 1)]
     shown = [r for r in rows if r["game"] not in skipped]
-    top = _headline_lines(headline(shown)) + _difficulty_lines(shown)
+    h = headline(shown)
+    top = _headline_lines(h) + _difficulty_lines(shown)
     if skipped:
         top += ["", f"Not run, no player available (nothing was substituted): {', '.join(skipped)}."]
     src: list[str] = []
@@ -432,7 +435,7 @@ def sections(rows: list[dict], warnings: list[str] = (), folder: str | None = No
     if warnings:
         src += ([""] if src else []) + ["Left out:", ""] + [f"- {w}" for w in warnings]
     return {"rows": "\n".join(out), "headline": "\n".join(top).strip("\n"), "sources": "\n".join(src),
-            "summary": "\n".join(_summary_lines(shown))}
+            "summary": "\n".join(_summary_lines(shown, h))}
 
 
 def markdown(rows: list[dict], warnings: list[str] = (), folder: str | None = None) -> str:
