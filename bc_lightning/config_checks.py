@@ -503,7 +503,13 @@ def cli_errors() -> Iterator[None]:
 
 
 def run_cli(main) -> None:
-    """The ``if __name__ == "__main__"`` body: Ctrl-C while Hydra is still starting also exits quietly."""
+    """The ``if __name__ == "__main__"`` body: Ctrl-C while Hydra is still starting also exits quietly.
+
+    It first tunes the process's allocator for training steps (:mod:`bc_lightning.malloc_tuning`).
+    """
+    from bc_lightning.malloc_tuning import tune_malloc
+
+    tune_malloc()
     try:
         main()
     except KeyboardInterrupt:

@@ -16,7 +16,7 @@ from omegaconf import DictConfig
 from bc_lightning import conf_dir
 from bc_lightning.config_checks import check_evaluate, cli_errors, run_cli
 from bc_lightning.console import quiet_console
-from bc_lightning.paper import protocol_deviations
+from bc_lightning.paper import join_label, protocol_deviations
 
 log = logging.getLogger(__name__)
 
@@ -83,8 +83,8 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
     results = {
         "game": game,
         "player": player_record(player),
-        "label": "; ".join(protocol_deviations(cfg, training=False, player=player,
-                                               conditions={c: cfg.eval[c] for c in cfg.conditions})) or None,
+        "label": join_label(protocol_deviations(cfg, training=False, player=player,
+                                                conditions={c: cfg.eval[c] for c in cfg.conditions})),
         "imitators": {
             n: {"model": str(imitators[n].hparams.get("model_name")), "checkpoint": paths[n], **prov[n],
                 **{c: {**summary_row(r), "actions": labels} for c, r in per[n].items()}}

@@ -16,6 +16,7 @@ import hydra
 from omegaconf import DictConfig
 
 from bc_lightning import conf_dir
+from bc_lightning.config_checks import run_cli
 
 log = logging.getLogger(__name__)
 
@@ -48,4 +49,4 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_cli(main)

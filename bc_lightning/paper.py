@@ -134,9 +134,28 @@ def player_phrase(name: str, failing: str | None = None, source: str | None = No
     return f"player {name}{below} (paper: {PROTOCOL['player']}{f'; {source}' if source else ''})"
 
 
-def names_player(label: str) -> bool:
-    """Whether a ``results.json`` label (phrases joined by ``; ``) holds a :func:`player_phrase`."""
-    return any(part.startswith("player ") for part in label.split("; "))
+def join_label(parts) -> str | None:
+    """A ``results.json`` label: its departures joined by ``; ``, or None when there are none."""
+    return "; ".join(parts) or None
+
+
+def label_parts(label: str | None) -> list[str]:
+    """The departures of a label made by :func:`join_label`, in order. A ``; `` inside parentheses
+    belongs to its part (a :func:`player_phrase` can hold one), so this is the one parser of labels."""
+    parts, depth, cur = [], 0, ""
+    for ch in label or "":
+        depth += (ch == "(") - (ch == ")")
+        if ch == ";" and depth == 0:
+            parts.append(cur.strip())
+            cur = ""
+        else:
+            cur += ch
+    return [p for p in parts + [cur.strip()] if p]
+
+
+def names_player(label: str | None) -> bool:
+    """Whether a ``results.json`` label holds a :func:`player_phrase`."""
+    return any(part.startswith("player ") for part in label_parts(label))
 
 
 def player_deviation(cfg, player=None) -> str | None:

@@ -20,7 +20,14 @@ from bc_lightning.config_checks import ConfigError, cli_errors, run_cli
 from bc_lightning.data.store import atomic_write_text
 from bc_lightning.games import GAMES, action_labels
 from bc_lightning.models import MODELS
-from bc_lightning.paper import TABLE1, TABLE3, names_player, player_phrase
+from bc_lightning.paper import (
+    TABLE1,
+    TABLE3,
+    join_label,
+    label_parts,
+    names_player,
+    player_phrase,
+)
 from bc_lightning.players.score import entropy_bits
 
 log = logging.getLogger(__name__)
@@ -160,7 +167,7 @@ def collect(root: Path, weights: str = "best") -> tuple[list[dict], list[str]]:
                     row["clone_full_game"] = sc["full_game_mean"]
                     row["player_full_game"] = sc["player_full_game_mean"]
                     row[f"{c}_imitator_driven_mean"] = 100 * v["mean"]
-        row["label"] = _with_player("; ".join(dict.fromkeys(x for lab in labels if lab for x in lab.split("; "))),
+        row["label"] = _with_player(join_label(dict.fromkeys(x for lab in labels for x in label_parts(lab))) or "",
                                     e["player"], e.get("player_fails"))
         rows.append(row)
     covered = {(r["game"], r["model"]) for r in rows}
@@ -275,19 +282,6 @@ def _difficulty_lines(rows: list[dict]) -> list[str]:
     return out
 
 
-def _label_parts(label: str) -> list[str]:
-    """A label's departures: its ``; ``-separated parts, not splitting inside parentheses."""
-    parts, depth, cur = [], 0, ""
-    for ch in label:
-        depth += (ch == "(") - (ch == ")")
-        if ch == ";" and depth == 0:
-            parts.append(cur.strip())
-            cur = ""
-        else:
-            cur += ch
-    return [p for p in parts + [cur.strip()] if p]
-
-
 #: How report says it named a player that an old label omits (written by _with_player, read by _protocol_summary).
 NAMED_BY_REPORT = "named by report from the player record: the files' label predates naming it"
 
@@ -299,7 +293,7 @@ def _protocol_summary(label: str) -> str:
     """A row's protocol in two words, from its label: ``full sizes`` or ``reduced`` (only the sizes
     cut), else ``departs``; then the precision. A label written before labels named the player
     (completed by report) cannot say the precision, so the cell says so rather than guess fp32."""
-    parts = _label_parts(label)
+    parts = label_parts(label)
     rest = [p for p in parts if not p.startswith(("player ", "precision "))]
     sizes = "full sizes" if not rest else "reduced" if all(p.startswith(_SIZE_CUTS) for p in rest) else "departs"
     precision = next((p.split()[1] for p in parts if p.startswith("precision ")), None)
@@ -324,7 +318,9 @@ def _summary_lines(rows: list[dict], h: dict) -> list[str]:
         cells = []
         for model in ("combined", "cnn", "separate"):
             r, paper = m.get(model), TABLE3.get(g, {}).get(model)
-            ours = f"{r['interpolatory_mean']:.1f} / {r.get('extrapolatory_mean', float('nan')):.1f}" if r else "—"
+            # A condition that was not evaluated shows a dash, as in the full table (never "nan").
+            ours = " / ".join(f"{r[f'{c}_mean']:.1f}" if f"{c}_mean" in r else "—"
+                              for c in ("interpolatory", "extrapolatory")) if r else "—"
             cells.append(ours + (f" ({paper[0]} / {paper[1]})" if paper else ""))
         maj = []
         for c in ("interpolatory", "extrapolatory"):
@@ -374,7 +370,7 @@ def _with_player(label: str, player: str | None, failing: str | None = None) -> 
     """
     if player and not names_player(label):
         named = player_phrase(player, failing, NAMED_BY_REPORT)
-        label = f"{label}; {named}" if label else named
+        label = join_label([*label_parts(label), named])
     return label
 
 
@@ -470,7 +466,9 @@ def splice(page: str, blocks: dict[str, str]) -> str:
 
 def fig3(root: Path) -> tuple[Path, Path]:
     """Ending validation accuracy against training trajectories, from a Fig. 3 multirun."""
-    from matplotlib.figure import Figure  # not pyplot: no backend switch, no global figure registry
+    from matplotlib.figure import (
+        Figure,  # not pyplot: no backend switch, no global figure registry
+    )
 
     pts = []
     for p in sorted(root.rglob("results.json")):

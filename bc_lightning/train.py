@@ -20,7 +20,7 @@ from omegaconf import DictConfig
 from bc_lightning import conf_dir
 from bc_lightning.config_checks import check_train, cli_errors, run_cli
 from bc_lightning.console import quiet_console, remove_empty_run_folder
-from bc_lightning.paper import protocol_deviations
+from bc_lightning.paper import join_label, protocol_deviations
 
 log = logging.getLogger(__name__)
 
@@ -225,7 +225,7 @@ def _label(cfg: DictConfig, player=None) -> str | None:
     alg1 = [c for c in callbacks.values() if c is not None and "Algorithm1" in str(c.get("_target_", ""))]
     # The conditions the callback really plays, which a direct override of the callback may change.
     conditions = dict(alg1[0].conditions) if alg1 else None
-    return "; ".join(protocol_deviations(cfg, evaluation=bool(alg1), player=player, conditions=conditions)) or None
+    return join_label(protocol_deviations(cfg, evaluation=bool(alg1), player=player, conditions=conditions))
 
 
 #: The hyperparameters in TensorBoard's HParams tab: what tells two runs apart, nothing else.

@@ -82,3 +82,41 @@ def test_train_help_prints_the_usage_before_hydras_lists():
     assert p.returncode == 0
     assert p.stdout.startswith("Usage: python -m bc_lightning.train"), p.stdout[:200]
     assert p.stdout.index("ckpt_path=last") < p.stdout.index("== Configuration groups ==")
+
+
+def _glibc() -> bool:
+    import platform
+
+    return sys.platform.startswith("linux") and platform.libc_ver()[0] == "glibc"
+
+
+@pytest.mark.skipif(not _glibc(), reason="the allocator thresholds are glibc's (mallopt)")
+def test_glibc_accepts_the_allocator_thresholds_and_the_user_can_opt_out(monkeypatch):
+    from bc_lightning.malloc_tuning import OPT_OUT_VAR, tune_malloc
+
+    monkeypatch.delenv("GLIBC_TUNABLES", raising=False)
+    monkeypatch.delenv(OPT_OUT_VAR, raising=False)
+    assert tune_malloc()  # mallopt refuses (returns 0) a threshold above its maximum
+    monkeypatch.setenv(OPT_OUT_VAR, "system")
+    assert not tune_malloc()
+    monkeypatch.delenv(OPT_OUT_VAR)
+    monkeypatch.setenv("GLIBC_TUNABLES", "glibc.malloc.mmap_threshold=1048576")  # the user's own choice wins
+    assert not tune_malloc()
+
+
+def test_every_command_tunes_the_allocator_before_it_runs(monkeypatch):
+    from bc_lightning import malloc_tuning
+    from bc_lightning.config_checks import run_cli
+
+    calls = []
+    monkeypatch.setattr(malloc_tuning, "tune_malloc", lambda: calls.append("tuned") or True)
+    run_cli(lambda: calls.append("main"))
+    assert calls == ["tuned", "main"]
+    # Every command's __main__ goes through run_cli.
+    from pathlib import Path
+
+    import bc_lightning
+
+    pkg = Path(bc_lightning.__file__).parent
+    for name in ("train", "evaluate", "generate", "synthesize", "player", "identify", "report"):
+        assert "run_cli(main)" in (pkg / f"{name}.py").read_text(), name

@@ -67,6 +67,16 @@ def test_the_summary_names_the_protocol_from_the_label_and_never_guesses_an_unre
     assert _protocol_summary(label) == cell
 
 
+def test_one_parser_reads_every_label_and_keeps_a_player_phrase_whole():
+    from bc_lightning.paper import join_label, label_parts, names_player, player_phrase
+
+    phrase = player_phrase("p", source="named by report")  # holds a "; " inside its parentheses
+    label = join_label(["trajectories 18 (paper 300)", phrase, "epochs 10 (paper 20)"])
+    assert label_parts(label) == ["trajectories 18 (paper 300)", phrase, "epochs 10 (paper 20)"]
+    assert names_player(label) and not names_player("epochs 10 (paper 20)") and not names_player(None)
+    assert join_label([]) is None and label_parts(None) == [] and label_parts(join_label([phrase])) == [phrase]
+
+
 def _evaluation(root, game="Breakout"):
     cond = {"mean": 0.8, "se2": 0.01, "episodes": 300}
     (root / "eval").mkdir(parents=True)
@@ -99,3 +109,12 @@ def test_into_a_missing_page_is_one_line_and_writes_nothing(tmp_path):
     assert "Traceback" not in r.stderr
     assert f"--into {str(tmp_path / 'nope.md')!r} is not a file" in r.stderr
     assert list((tmp_path / "run").iterdir()) == []
+
+
+def test_the_summary_shows_a_dash_for_a_condition_that_was_not_evaluated():
+    from bc_lightning.report import _summary_lines
+
+    rows = [{"game": "Pong", "model": "combined", "interpolatory_mean": 98.0, "label": ""},
+            {"game": "Pong", "model": "cnn", "interpolatory_mean": 97.5, "extrapolatory_mean": 96.0, "label": ""}]
+    line = next(x for x in _summary_lines(rows, {"games": []}) if x.startswith("| Pong"))
+    assert "98.0 / —" in line and "97.5 / 96.0" in line and "nan" not in line
