@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Table III, Pong row, REDUCED protocol, on a 2-core CPU (about 85 min).
+# Table III, Pong row, REDUCED protocol, on a 2-core CPU (about 85 min in bf16 with AMX, 3 h in fp32 on AVX2).
 #
 # The paper's Pong protocol (300 full games, about 730k stacks, 20 epochs, 300 + 300 episodes of
 # full games) is several CPU-days here. conf/game_budget/Pong_cpu.yaml keeps the start mix, sticky
