@@ -466,9 +466,8 @@ def splice(page: str, blocks: dict[str, str]) -> str:
 
 def fig3(root: Path) -> tuple[Path, Path]:
     """Ending validation accuracy against training trajectories, from a Fig. 3 multirun."""
-    from matplotlib.figure import (
-        Figure,  # not pyplot: no backend switch, no global figure registry
-    )
+    # A bare Figure, not pyplot: no backend switch and no global figure registry.
+    from matplotlib.figure import Figure
 
     pts = []
     for p in sorted(root.rglob("results.json")):

@@ -19,7 +19,8 @@ import os
 import statistics
 import subprocess
 import sys
-import time
+
+from common import Timer
 
 CASES = (("combined", 32), ("cnn", 32), ("cnn", 256))
 
@@ -49,10 +50,10 @@ def child(model: str, batch: int, steps: int, threads: int) -> None:
 
     for _ in range(3):  # kernels and first allocations, outside the clock
         step()
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        loss = step()
-    ms = (time.perf_counter() - t0) / steps * 1000
+    with Timer() as t:
+        for _ in range(steps):
+            loss = step()
+    ms = t.s / steps * 1000
     print(json.dumps({"ms": ms, "loss": loss.hex(), "tuned": tuned}))
 
 
