@@ -417,6 +417,14 @@ def check_player_training(cfg: DictConfig) -> None:
     check_int(cfg, "torch_threads", 1, none_ok=True)
     check_int(cfg, "stop_at", 1, none_ok=True)
     check_choice(cfg, "precision", ("fp32", "bf16"))
+    check_choice(cfg, "device", ("auto", "cpu", "cuda"))
+    check_bool(cfg, "subprocess_envs")
+    if cfg.get("device") == "cuda" and not cfg.evaluate_only:
+        import torch
+
+        if not torch.cuda.is_available():
+            raise ConfigError("device=cuda is invalid here: no CUDA GPU is visible to torch. "
+                              "Use device=auto or device=cpu.")
     stop = cfg.get("stop_at")
     if stop is not None and int(stop) % int(cfg.checkpoint_every):
         raise ConfigError(f"stop_at={stop} is invalid: it must be a multiple of checkpoint_every="

@@ -1,9 +1,11 @@
-"""PPO player training with fp32 updates against bf16-autocast updates, side by side in one run.
+"""PPO player training: fp32 against bf16-autocast updates, or in-process against worker-process
+games, side by side in one run.
 
     python benchmarks/bench_player_training.py [--game Breakout] [--rounds 3] [--threads 1] [--untrained]
+    python benchmarks/bench_player_training.py --compare envs    # subprocess_envs=false vs true
 
 Each round builds the player command's PPO (``bc_lightning.players.ppo_training.build_ppo``, RL Zoo
-Atari hyperparameters, 8 envs x 128 steps) once per precision, alternating, and times one rollout
+Atari hyperparameters, 8 envs x 128 steps) once per variant, alternating, and times one rollout
 and one update (4 epochs over the 1,024 steps). It prints the medians, the agent steps/s of a
 whole rollout + update, and their ratio. It also checks what bf16 does to PPO's ratio: the
 update's first ratio pi_new / pi_old is 1 in exact arithmetic, and here it is computed with the
@@ -38,10 +40,13 @@ class _Noop(BaseCallback):
         return True
 
 
-def one_round(game: str, precision: str, seed: int, trained: bool) -> tuple[float, float, np.ndarray]:
+def one_round(game: str, precision: str, seed: int, trained: bool,
+              subprocess: bool = False) -> tuple[float, float, np.ndarray]:
     """(rollout s, update s, |first-epoch ratio - 1| on the rollout) for a PPO from the shipped
-    player's weights (float32 copies of them) or, if not ``trained``, fresh ones."""
-    venv = make_sb3_vec_env(game, PPO_CFG.n_envs, seed, terminal_on_life_loss=True, clip_reward=True)
+    player's weights (float32 copies of them) or, if not ``trained``, fresh ones; its games in
+    worker processes if ``subprocess``."""
+    venv = make_sb3_vec_env(game, PPO_CFG.n_envs, seed, terminal_on_life_loss=True, clip_reward=True,
+                            subprocess=subprocess)
     model = build_ppo(PPO_CFG, venv, seed, precision)
     if trained:
         weights = read_sb3_zip(EMBEDDED_DIR / f"{game}.zip").state_dict
@@ -71,26 +76,34 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--untrained", action="store_true", help="fresh weights instead of the shipped player's")
+    ap.add_argument("--compare", choices=("precision", "envs"), default="precision",
+                    help="precision: fp32 vs bf16 updates; envs: fp32, in-process vs worker-process games")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    res: dict[str, list] = {"fp32": [], "bf16": []}
+    # name -> (precision, subprocess); the first is the baseline of the printed ratio.
+    variants = ({"fp32": ("fp32", False), "bf16": ("bf16", False)} if args.compare == "precision" else
+                {"in-process": ("fp32", False), "subprocess_envs": ("fp32", True)})
+    res: dict[str, list] = {name: [] for name in variants}
     for r in range(args.rounds):
-        for precision in ("fp32", "bf16"):
-            res[precision].append(one_round(args.game, precision, seed=r, trained=not args.untrained))
+        for name, (precision, subprocess) in variants.items():
+            res[name].append(one_round(args.game, precision, seed=r, trained=not args.untrained,
+                                       subprocess=subprocess))
     steps = PPO_CFG.n_envs * PPO_CFG.n_steps
     rate = {}
     print(f"{args.game}, {'fresh' if args.untrained else 'the shipped player' + chr(39) + 's'} weights, "
           f"{args.threads} torch thread(s), {args.rounds} rounds of {steps} agent steps, medians:")
-    for precision, rows in res.items():
+    for name, rows in res.items():
         roll = statistics.median(x[0] for x in rows)
         upd = statistics.median(x[1] for x in rows)
         dev = np.concatenate([x[2] for x in rows])
-        rate[precision] = steps / (roll + upd)
-        print(f"  {precision}: rollout {roll:.2f} s, update {upd:.2f} s, {rate[precision]:.0f} agent steps/s; "
+        rate[name] = steps / (roll + upd)
+        print(f"  {name}: rollout {roll:.2f} s, update {upd:.2f} s, {rate[name]:.0f} agent steps/s; "
               f"first-epoch |ratio - 1|: mean {dev.mean():.2e}, max {dev.max():.2e}, "
               f"{(dev > PPO_CFG.clip_range).mean():.1%} beyond the clip range {PPO_CFG.clip_range}")
-    print(f"bf16 updates / fp32: {rate['bf16'] / rate['fp32']:.2f}x the agent steps/s "
-          "(the rollouts are the same fp32 code in both)")
+    base, other = res
+    same = {"precision": "the rollouts are the same fp32 code in both",
+            "envs": "the updates are the same fp32 code in both"}[args.compare]
+    print(f"{other} / {base}: {rate[other] / rate[base]:.2f}x the agent steps/s ({same})")
 
 
 if __name__ == "__main__":

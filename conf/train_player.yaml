@@ -12,6 +12,8 @@ checkpoint_every: 100000
 log_every: 20000
 torch_threads: null     # e.g. 1 to run two trainings side by side on 2 cores
 precision: fp32         # bf16: the PPO updates' CNN in bf16 autocast (faster on CPUs with AMX); weights stay fp32
+device: auto            # where PPO trains: auto (cuda if a GPU is visible, else cpu), cpu or cuda
+subprocess_envs: false  # true: the 8 games step in worker processes (same games; faster where cores are spare)
 evaluate_only: false    # score an existing ${out_dir}/${game.name}.zip (or evaluate_path) and print the card
 evaluate_path: null
 write_card: false       # with evaluate_only: write the re-scored card back over ${out_dir}/${game.name}.json

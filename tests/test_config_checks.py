@@ -90,6 +90,10 @@ CATALOGUE = [
     ("player", ["ppo.learning_rate=0"], "ppo.learning_rate=0"),
     ("player", ["precision=fp8"], "precision='fp8'"),
     ("player", ["stop_at=150000"], "stop_at=150000"),
+    ("player", ["device=tpu"], "device='tpu'"),
+    ("player", ["subprocess_envs=maybe"], "subprocess_envs"),
+    # Only where torch sees no GPU (CI, laptops): there, asking for one is refused before any work.
+    *([("player", ["device=cuda"], "device=cuda")] if not __import__("torch").cuda.is_available() else []),
 ]
 _CONFIGS = {"train": "train", "generate": "generate", "evaluate": "evaluate", "synthesize": "synthesize",
             "player": "train_player"}

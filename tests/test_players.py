@@ -355,6 +355,34 @@ def test_stop_at_ends_a_segment_on_a_checkpoint_and_keeps_the_full_schedule(tmp_
     assert segments == [("start", 0), ("end", 128), ("start", 128), ("end", 256)]
 
 
+def test_subprocess_envs_train_the_same_player_as_in_process_envs(tmp_path):
+    """subprocess_envs=true only moves the games into worker processes: the checkpoint's weights
+    and the run's counters are bit-identical to an in-process training of the same config."""
+    import torch
+    from hydra import compose, initialize_config_dir
+
+    from bc_lightning import conf_dir
+    from bc_lightning.players.ppo_training import train_player
+    from bc_lightning.players.sb3_zip import read_member_weights, read_sb3_zip
+
+    def run(out, *extra):
+        with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+            cfg = compose("train_player", overrides=[
+                "game=MsPacman", f"out_dir={out}", "checkpoint_every=128", "ppo.n_envs=2", "ppo.n_steps=32",
+                "ppo.batch_size=32", "ppo.n_epochs=1", "torch_threads=1", "steps=256", "stop_at=128",
+                "device=cpu", *extra])
+        train_player(cfg)
+        return out / "checkpoints" / "ppo_128_steps.zip"
+
+    inproc, workers = run(tmp_path / "a"), run(tmp_path / "b", "subprocess_envs=true")
+    wa, wb = read_member_weights(inproc, "policy.pth"), read_member_weights(workers, "policy.pth")
+    assert wa.keys() == wb.keys() and all(torch.equal(wa[k], wb[k]) for k in wa)
+    for key in ("num_timesteps", "_n_updates", "_episode_num"):
+        assert read_sb3_zip(inproc).data[key] == read_sb3_zip(workers).data[key]
+    start = [json.loads(line) for line in (tmp_path / "b" / "history.jsonl").read_text().splitlines()][0]
+    assert start["event"] == "start" and start["device"] == "cpu"
+
+
 def test_shipping_a_snapshot_states_its_cost_and_refuses_one_that_does_not_play(tmp_path, monkeypatch):
     """players.embed: a checkpoint ships with the run's record, its wall time, the training curve
     and the shipped file's own card; a player below its floor ships only with --keep-failing,

@@ -64,16 +64,27 @@ class _Progress(BaseCallback):
         return True
 
 
+def resolve_device(device: str) -> str:
+    """The torch device PPO trains on: ``auto`` is ``cuda`` where a CUDA GPU is visible, else ``cpu``.
+
+    ``cuda`` without a visible GPU is refused earlier, by ``check_player_training``.
+    """
+    if device == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    return device
+
+
 @contextmanager
 def bf16_features(policy) -> Iterator[None]:
-    """Inside the block, ``policy``'s features extractor runs in bf16 autocast and returns float32
-    features, so the heads, log-probabilities and losses after it stay float32. The forward is
-    swapped as an instance attribute: the state dict, and so every saved file, is unchanged."""
+    """Inside the block, ``policy``'s features extractor runs in bf16 autocast (on whatever device
+    its input is) and returns float32 features, so the heads, log-probabilities and losses after it
+    stay float32. The forward is swapped as an instance attribute: the state dict, and so every
+    saved file, is unchanged."""
     fe = policy.features_extractor
     inner = fe.forward
 
     def autocast_forward(x: torch.Tensor) -> torch.Tensor:
-        with torch.autocast("cpu", dtype=torch.bfloat16):
+        with torch.autocast(x.device.type, dtype=torch.bfloat16):
             return inner(x).float()
 
     fe.forward = autocast_forward
@@ -103,11 +114,14 @@ class _PPO(PPO):
             return super().train()
 
 
-def build_ppo(ppo, venv, seed: int, precision: str = "fp32") -> PPO:
+def build_ppo(ppo, venv, seed: int, precision: str = "fp32", device: str = "cpu") -> PPO:
     """The PPO of ``python -m bc_lightning.player``: RL Zoo Atari hyperparameters (``ppo``, the
-    config's group), lin_ schedules over the run's steps, CPU, and fp32 or bf16 updates."""
+    config's group), lin_ schedules over the run's steps, fp32 or bf16 updates, on ``device``
+    (``cpu`` or ``cuda``; see :func:`resolve_device`)."""
     if precision not in ("fp32", "bf16"):
         raise ValueError(f"precision={precision!r} is invalid: use fp32 or bf16.")
+    if device not in ("cpu", "cuda"):
+        raise ValueError(f"device={device!r} is invalid: use cpu or cuda (or auto, resolved by resolve_device).")
     model = _PPO(
         "CnnPolicy",
         venv,
@@ -119,7 +133,7 @@ def build_ppo(ppo, venv, seed: int, precision: str = "fp32") -> PPO:
         vf_coef=ppo.vf_coef,
         ent_coef=ppo.ent_coef,
         seed=seed,
-        device="cpu",
+        device=device,
         verbose=0,
     )
     model.bf16_updates = precision == "bf16"
@@ -226,8 +240,9 @@ def train_player(cfg) -> dict:
     final_zip, card_path = out / f"{game}.zip", out / f"{game}.json"
     if cfg.torch_threads:
         torch.set_num_threads(int(cfg.torch_threads))
-    if not cfg.evaluate_only:  # PPO here always trains on the CPU (make_ppo)
-        warn_if_bf16_is_slow(str(cfg.precision), "precision", on_cpu=True, fp32="fp32")
+    device = resolve_device(str(cfg.get("device", "cpu")))
+    if not cfg.evaluate_only:
+        warn_if_bf16_is_slow(str(cfg.precision), "precision", on_cpu=device == "cpu", fp32="fp32")
 
     if cfg.evaluate_only:
         zip_path = Path(cfg.evaluate_path) if cfg.get("evaluate_path") else final_zip
@@ -253,11 +268,14 @@ def train_player(cfg) -> dict:
     if stop_at is not None and resume is not None and checkpoint_steps(resume) >= stop_at:
         log.info("already at %d steps (stop_at=%d): nothing to train", checkpoint_steps(resume), stop_at)
         return stopped(checkpoint_steps(resume))
-    venv = make_sb3_vec_env(game, ppo.n_envs, cfg.seed, terminal_on_life_loss=True, clip_reward=True)
+    # Worker processes (subprocess_envs) give the same games as in-process envs: each env is seeded
+    # alone, so only the wall time changes (tests/test_players.py compares the two).
+    venv = make_sb3_vec_env(game, ppo.n_envs, cfg.seed, terminal_on_life_loss=True, clip_reward=True,
+                            subprocess=bool(cfg.get("subprocess_envs", False)))
     t0 = time.time()
     prior_wall = 0.0
     wall_file = out / "wall_time_s.txt"
-    model = build_ppo(ppo, venv, int(cfg.seed), str(cfg.get("precision", "fp32")))
+    model = build_ppo(ppo, venv, int(cfg.seed), str(cfg.get("precision", "fp32")), device)
     if resume is not None:
         log.info("resuming from %s", resume)
         load_checkpoint_weights(model, resume)
@@ -296,7 +314,7 @@ def train_player(cfg) -> dict:
     history_file = out / "history.jsonl"
     # A killed segment leaves its "start" line without an "end" line; its steps are in the checkpoints.
     _append_jsonl(history_file, {"event": "start", "command": _command(), "steps": int(model.num_timesteps),
-                                 "time": time.strftime("%Y-%m-%d %H:%M:%S")})
+                                 "time": time.strftime("%Y-%m-%d %H:%M:%S"), "device": device})
     remaining = int(cfg.steps) - model.num_timesteps
     if remaining > 0:
         model.learn(
@@ -333,6 +351,8 @@ def train_player(cfg) -> dict:
         "wall_time_s": round(wall, 1),
         "seed": int(cfg.seed),
         "training_precision": str(cfg.get("precision", "fp32")),
+        # The last segment's device; each segment's is in the history's "start" events.
+        "training_device": device,
         "command": _command(),
         "history": [json.loads(line) for line in history_file.read_text().splitlines() if line.strip()],
         "torch": torch.__version__,
@@ -340,8 +360,9 @@ def train_player(cfg) -> dict:
         "file_bytes": final_zip.stat().st_size,
         "notes": (
             "Optimizer state stripped; load with bc_lightning (player=file or player=embedded). "
-            "Train the other games with the same command, e.g. `python -m bc_lightning.player game=MsPacman "
-            "steps=10000000` on a GPU machine or overnight (about 1 h per 1M steps on 2 CPU cores)."
+            "Train another player with the same command, e.g. `python -m bc_lightning.player game=MsPacman "
+            "steps=10000000 subprocess_envs=true` on a GPU machine (device=auto uses it), or on a CPU at about "
+            "1.6 h per 1M steps per core with fp32 updates."
         ),
     }
     card.update(evaluate_card(final_zip, game, cfg.eval_episodes, cfg.eval_seed))

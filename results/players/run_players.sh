@@ -8,6 +8,8 @@
 # exists is skipped by the command itself (it only re-scores).
 #   lane A: Enduro, Qbert, BeamRider        lane B: SpaceInvaders, Seaquest, MsPacman
 #   lane C (run_players.sh C, on its own): MsPacman on a 10M schedule in players_out/MsPacman-10M
+#   lane G (run_players.sh G, on a GPU machine): the same run, its PPO on the GPU (device=cuda) and
+#   its 8 games in worker processes (subprocess_envs=true); it resumes lane C's checkpoints and back
 # Every schedule (lr, clip) decays over STEPS (2M). Each game first trains to MILESTONE (1M, the
 # issue's minimum: stop_at ends the segment on that checkpoint and keeps the 2M schedule) and the
 # snapshot ships (python -m bc_lightning.players.embed ... --steps MILESTONE) if it passes its
@@ -66,6 +68,7 @@ case "${1:-both}" in
   # MsPacman's greedy player scored below random after the 2M schedule (results/players/beamrider_mspacman.md):
   # the RL Zoo's 10M schedule, one lane, checked for shipping every 2M steps.
   C) long_run MsPacman 10000000 2000000 4000000 6000000 8000000 ;;
+  G) common="$common device=cuda subprocess_envs=true"; long_run MsPacman 10000000 2000000 4000000 6000000 8000000 ;;
   *) lane Enduro Qbert BeamRider & lane SpaceInvaders Seaquest MsPacman; wait ;;
 esac
 exit
