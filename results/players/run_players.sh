@@ -9,7 +9,8 @@
 #   lane A: Enduro, Qbert, BeamRider        lane B: SpaceInvaders, Seaquest, MsPacman
 #   lane C (run_players.sh C, on its own): MsPacman on a 10M schedule in players_out/MsPacman-10M
 #   lane G (run_players.sh G, on a GPU machine): the same run, its PPO on the GPU (device=cuda) and
-#   its 8 games in worker processes (subprocess_envs=true); it resumes lane C's checkpoints and back
+#   its 8 games in worker processes (subprocess_envs=true); C and G share players_out/MsPacman-10M,
+#   so either lane resumes the other's checkpoints
 # Every schedule (lr, clip) decays over STEPS (2M). Each game first trains to MILESTONE (1M, the
 # issue's minimum: stop_at ends the segment on that checkpoint and keeps the 2M schedule) and the
 # snapshot ships (python -m bc_lightning.players.embed ... --steps MILESTONE) if it passes its
