@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
 from hydra import compose, initialize_config_dir
 
 from bc_lightning import conf_dir
@@ -93,7 +94,7 @@ CATALOGUE = [
     ("player", ["device=tpu"], "device='tpu'"),
     ("player", ["subprocess_envs=maybe"], "subprocess_envs"),
     # Only where torch sees no GPU (CI, laptops): there, asking for one is refused before any work.
-    *([("player", ["device=cuda"], "device=cuda")] if not __import__("torch").cuda.is_available() else []),
+    *([("player", ["device=cuda"], "device=cuda")] if not torch.cuda.is_available() else []),
 ]
 _CONFIGS = {"train": "train", "generate": "generate", "evaluate": "evaluate", "synthesize": "synthesize",
             "player": "train_player"}
