@@ -26,12 +26,23 @@ class FiniteLossGuard(L.Callback):
         if loss is None:
             loss = trainer.callback_metrics.get("train/loss")
         if isinstance(loss, torch.Tensor) and not torch.isfinite(loss).all():
-            raise FloatingPointError(
-                f"non-finite loss {loss.item()} at epoch {trainer.current_epoch}, step {trainer.global_step}; "
-                "lower the learning rate or check the data. The last good checkpoint is kept."
-            )
+            loss = loss.item()
         if isinstance(loss, float) and not math.isfinite(loss):
-            raise FloatingPointError(f"non-finite loss {loss} at step {trainer.global_step}")
+            raise FloatingPointError(
+                f"non-finite loss {loss} at epoch {trainer.current_epoch}, step {trainer.global_step}; "
+                f"lower the learning rate or check the data. {_kept_checkpoint(trainer)}"
+            )
+
+
+def _kept_checkpoint(trainer: L.Trainer) -> str:
+    """What a diverged run leaves to resume from: the checkpoint file that exists, or that none does."""
+    paths = []
+    for cb in trainer.checkpoint_callbacks:
+        paths += [getattr(cb, "last_model_path", ""), getattr(cb, "best_model_path", "")]
+    existing = sorted({p for p in paths if p and Path(p).is_file()})
+    if not existing:
+        return "No checkpoint was written before it."
+    return f"The last good checkpoint is kept: {existing[0]}."
 
 
 class TrainingInterrupted(Exception):

@@ -434,6 +434,25 @@ def check_player_training(cfg: DictConfig) -> None:
         check_float(cfg, key, 0.0, lo_open=True)
     for key in ("ppo.vf_coef", "ppo.ent_coef"):
         check_float(cfg, key, 0.0)
+    check_choice(cfg, "algo", ("ppo", "qrdqn", "dqn"))
+    algo = str(cfg.get("algo", "ppo"))
+    if algo != "ppo":
+        if str(cfg.get("precision", "fp32")) != "fp32":
+            raise ConfigError(f"precision={cfg.precision} is invalid with algo={algo}: bf16 updates are for "
+                              "algo=ppo only. Use precision=fp32.")
+        for key in ("n_envs", "buffer_size", "batch_size", "train_freq", "gradient_steps",
+                    "target_update_interval", "exploration_steps"):
+            check_int(cfg, f"{algo}.{key}", 1)
+        check_int(cfg, f"{algo}.learning_starts", 0)
+        check_int(cfg, f"{algo}.refill_steps", 0, none_ok=True)
+        check_float(cfg, f"{algo}.learning_rate", 0.0, lo_open=True)
+        check_float(cfg, f"{algo}.gamma", 0.0, hi=1.0)
+        check_float(cfg, f"{algo}.exploration_final_eps", 0.0, hi=1.0)
+        check_bool(cfg, f"{algo}.optimize_memory_usage")
+        if algo == "qrdqn":
+            check_int(cfg, "qrdqn.n_quantiles", 1)
+        else:
+            check_float(cfg, "dqn.max_grad_norm", 0.0, lo_open=True)
     path = cfg.get("evaluate_path")
     if path is not None and not Path(str(path)).expanduser().is_file():
         raise ConfigError(f"evaluate_path={path!r} is invalid: no such file. Give a player zip.")

@@ -92,6 +92,8 @@ def _model_name(cfg) -> str | None:
 def _training_differences(cfg) -> list[str]:
     """Epochs, batch limits, debug mode, batch size, precision and the model's Table II values."""
     out = []
+    if cfg.get("budget_name"):
+        out.append(f"budget={cfg.get('budget_name')}")
     if cfg.get("debug_mode"):
         out.append(f"debug={cfg.get('debug_mode')}")
     if cfg.get("epochs") is not None and cfg.get("epochs") != PROTOCOL["epochs"]:

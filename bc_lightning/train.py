@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import shlex
 import sys
 import time
@@ -206,6 +207,10 @@ def train(cfg: DictConfig) -> dict:
         "label": _label(cfg, player),
         "metrics": metrics,
     }
+    optimized = cfg.get("optimized_metric")
+    if optimized and optimized in metrics and not math.isfinite(metrics[optimized]):
+        # A sweep's summary lists such a point as failed, with this reason, and never as its winner.
+        results.update(status="failed", reason=f"non-finite {optimized} ({metrics[optimized]})")
     # Algorithm-1 evaluation callbacks leave their results on the trainer.
     for c in callbacks:
         results.update(getattr(c, "results", None) or {})
@@ -291,21 +296,55 @@ def format_summary(results: dict, out_dir: Path) -> str:
     return "\n".join(lines)
 
 
+def train_point(cfg: DictConfig) -> dict:
+    """One point of a multirun: :func:`train`, except that the point's folder is claimed for its
+    overrides, a point that already finished (or failed) is not run again, a killed one resumes
+    from its ``last.ckpt``, and a failure of its own (divergence) is recorded in its results.json
+    with ``status: failed`` instead of stopping the sweep."""
+    from bc_lightning.sweep import claim_point, failed_point, finished_point, point_failure, point_overrides
+
+    check_train(cfg)  # a bad config stops the whole sweep, before any folder is claimed
+    out_dir = Path(cfg.paths.output_dir)
+    claim_point(out_dir, point_overrides())
+    done = finished_point(out_dir)
+    if done is not None:
+        log.info("sweep point already %s in %s: skipped", "finished" if done.get("status", "ok") == "ok"
+                 else "failed", out_dir)
+        return done
+    if cfg.get("ckpt_path") is None and (out_dir / "checkpoints" / "last.ckpt").is_file():
+        log.info("resuming the sweep point from %s", out_dir / "checkpoints" / "last.ckpt")
+        cfg.ckpt_path = "last"
+    t0 = time.time()
+    try:
+        return train(cfg)
+    except Exception as e:
+        reason = point_failure(e)
+        if reason is None:
+            raise
+        from hydra.core.hydra_config import HydraConfig
+
+        model = HydraConfig.get().runtime.choices.get("model", "?")
+        return failed_point(out_dir, str(cfg.game.name), str(model), reason, time.time() - t0)
+
+
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="train")
 def main(cfg: DictConfig) -> float | None:
     quiet_console()
     from bc_lightning.callbacks import TrainingInterrupted
+    from bc_lightning.sweep import in_multirun
 
     try:
         with cli_errors():
             try:
-                results = train(cfg)
+                results = train_point(cfg) if in_multirun() else train(cfg)
             except TrainingInterrupted as e:  # not an error: it saved a checkpoint and said how to resume
                 sys.exit(128 + e.signum)  # the shell's convention: 130 for Ctrl-C, 143 for SIGTERM
     except BaseException:  # an error, or Ctrl-C before training began
         remove_empty_run_folder(cfg.paths.output_dir)  # a failed start leaves no folder that looks like a run
         raise
     print(format_summary(results, Path(cfg.paths.output_dir)))
+    if results.get("status") == "failed":
+        return float("nan")  # Optuna marks a NaN trial FAILED and goes on
     value = results.get("metrics", {}).get(cfg.get("optimized_metric") or "", None)
     return value
 

@@ -29,6 +29,7 @@ run_tag: ""            # appended to the run folder's name: experiment=quick set
 optimized_metric: val/acc    # what a sweep optimizes (the run's return value)
 optimized_mode: max
 skip_missing_player: false   # true: a game without a player is skipped and listed, not substituted
+budget_name: null            # set by a budget that every label names (budget=sweep_cpu)
 debug_mode: null             # set by debug=<name>; results.json's label names it
 eval:
   driver: player       # imitator: the clone plays, the player observes; adds clone_score to results.json

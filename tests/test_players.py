@@ -383,6 +383,78 @@ def test_subprocess_envs_train_the_same_player_as_in_process_envs(tmp_path):
     assert start["event"] == "start" and start["device"] == "cpu"
 
 
+def test_value_based_player_survives_sigkill_resumes_with_a_refill_and_reproduces_its_card(tmp_path):
+    """algo=qrdqn on real MsPacman, a few hundred steps: SIGKILLed after its 200-step checkpoint,
+    the same command resumes from it (online and target networks, optimizer, counters, epsilon),
+    refills the buffer before any update and records that refill; the card re-scores exactly."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import torch
+    from hydra import compose, initialize_config_dir
+
+    from bc_lightning import conf_dir
+    from bc_lightning.players.ppo_training import load_checkpoint_weights, train_player
+    from bc_lightning.players.sb3_zip import read_sb3_zip
+    from bc_lightning.players.value_training import build_value_model, finish_checkpoint_step
+
+    args = ["game=MsPacman", "algo=qrdqn", f"out_dir={tmp_path}", "checkpoint_every=100", "steps=400",
+            "qrdqn.buffer_size=1000", "qrdqn.learning_starts=50", "qrdqn.refill_steps=60",
+            "qrdqn.target_update_interval=100", "qrdqn.exploration_steps=200", "qrdqn.n_quantiles=8",
+            "eval_episodes=1", "torch_threads=1", "log_every=100"]
+    ckpt = tmp_path / "checkpoints" / "qrdqn_200_steps.zip"
+    proc = subprocess.Popen([sys.executable, "-m", "bc_lightning.player", *args, f"hydra.run.dir={tmp_path}/logs"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env={**os.environ, "OMP_NUM_THREADS": "1"})
+    deadline = time.time() + 240
+    while not ckpt.is_file() and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.2)
+    time.sleep(0.5)  # let the zip's writer finish; the next checkpoint is 100 steps (seconds) away
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert ckpt.is_file() and not (tmp_path / "MsPacman.zip").exists()
+    z = read_sb3_zip(ckpt)
+    assert any(k.startswith("quantile_net_target.") for k in z.state_dict) and z.has_optimizer
+    # Saved within step 200, before its epsilon update: epsilon of step 199 on the 200-step decay to 0.01.
+    assert z.data["num_timesteps"] == 200 and z.data["exploration_rate"] == pytest.approx(1 - 0.99 * 199 / 200)
+
+    with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+        cfg = compose("train_player", overrides=args)
+    # What a resume restores: the checkpoint's networks and counters, then the step it interrupted
+    # (its target copy: 200 is a multiple of target_update_interval=100).
+    from bc_lightning.envs import make_sb3_vec_env
+
+    venv = make_sb3_vec_env("MsPacman", 1, 0)
+    model = build_value_model("qrdqn", cfg.qrdqn, venv, 0, 400)
+    load_checkpoint_weights(model, ckpt)
+    finish_checkpoint_step(model)
+    venv.close()
+    assert model.num_timesteps == 200 and model._n_calls == 200
+    online, target = model.quantile_net.state_dict(), model.quantile_net_target.state_dict()
+    assert all(torch.equal(online[k], target[k]) for k in online)
+
+    last = sorted((tmp_path / "checkpoints").glob("qrdqn_*_steps.zip"))
+    card = train_player(cfg)
+    assert card["steps"] == 400 and card["algo"] == "qrdqn" and card["algorithm"].startswith("QR-DQN")
+    assert card["hyperparameters"]["buffer_size"] == 1000 and card["peak_rss_mb"] > 0
+    events = [h["event"] for h in card["history"]]
+    resumed_at = max(int(p.stem.split("_")[1]) for p in last)
+    refill = next(h for h in card["history"] if h["event"] == "refill")
+    assert refill["from_steps"] == resumed_at and refill["to_steps"] == resumed_at + 60
+    assert events.count("start") == 2 and events[-1] == "end" and events.index("refill") > 1
+    # No update during the refill: one update every 4 steps from to_steps (260, 264, ..., 400) on.
+    final = read_sb3_zip(tmp_path / "MsPacman_with_optimizer.zip").data
+    before = read_sb3_zip(tmp_path / "checkpoints" / f"qrdqn_{resumed_at}_steps.zip").data["_n_updates"]
+    assert final["_n_updates"] - before == (400 - (resumed_at + 60)) // 4 + 1
+
+    with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+        again = train_player(compose("train_player", overrides=[*args, "evaluate_only=true"]))
+    assert again["scores"] == card["scores"] and again["sticky_scores"] == card["sticky_scores"]
+
+
 def test_shipping_a_snapshot_states_its_cost_and_refuses_one_that_does_not_play(tmp_path, monkeypatch):
     """players.embed: a checkpoint ships with the run's record, its wall time, the training curve
     and the shipped file's own card; a player below its floor ships only with --keep-failing,

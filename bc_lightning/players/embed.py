@@ -25,7 +25,8 @@ from bc_lightning.games import check_game
 from bc_lightning.players.half_precision import fp16_check, halve_weights
 from bc_lightning.players.loader import load_player
 from bc_lightning.players.sources import embedded_path
-from bc_lightning.players.ppo_training import checkpoint_steps, evaluate_card, list_checkpoints, strip_optimizer
+from bc_lightning.players.ppo_training import (ALGORITHM_NAMES, checkpoint_path, checkpoint_steps, evaluate_card,
+                                               list_checkpoints, strip_optimizer)
 
 log = logging.getLogger(__name__)
 
@@ -89,7 +90,7 @@ def snapshot_wall_time(history: list[dict], steps: int, ckpt: Path) -> tuple[flo
         if ends:
             total += float(ends[-1]["wall_time_s"])
         else:  # killed: its last checkpoint is the last work that counts
-            last = max((p.stat().st_mtime for p in ckpt.parent.glob("ppo_*_steps.zip")
+            last = max((p.stat().st_mtime for p in list_checkpoints(ckpt.parent)
                         if t_start <= p.stat().st_mtime < t_next), default=t_start)
             total += last - t_start
     raise ValueError(f"{ckpt} predates the run's first segment")
@@ -99,12 +100,16 @@ def run_card(run: Path, game: str, steps: int | None) -> tuple[Path, dict]:
     """The source zip (final, or the checkpoint of ``steps``) and the card fields from the run."""
     history = _history(run)
     cfg = yaml.safe_load((run / "logs" / ".hydra" / "config.yaml").read_text())
+    algo = cfg.get("algo", "ppo")  # runs from before algo= were PPO
     card = {
         "game": game,
-        "algorithm": "PPO (stable-baselines3, RL Zoo Atari hyperparameters)",
-        "hyperparameters": cfg["ppo"],
+        "algorithm": ALGORITHM_NAMES[algo],
+        "algo": algo,
+        "hyperparameters": cfg[algo],
         "seed": int(cfg["seed"]),
         "training_precision": cfg.get("precision", "fp32"),  # of the PPO updates (bf16: autocast CNN)
+        "training_device": next((e.get("device") for e in reversed(history) if e["event"] == "start"), None),
+        "peak_rss_mb": max((e.get("peak_rss_mb", 0.0) for e in history), default=None),
         "command": history[0]["command"],
         "history": history,
         "training_curve": training_curve(run),
@@ -117,7 +122,7 @@ def run_card(run: Path, game: str, steps: int | None) -> tuple[Path, dict]:
         done = json.loads(final.read_text())
         card.update(steps=done["steps"], wall_time_s=done["wall_time_s"], torch=done["torch"])
         return src, card
-    src = run / "checkpoints" / f"ppo_{steps}_steps.zip"
+    src = checkpoint_path(run / "checkpoints", steps)
     if not src.is_file():
         have = [checkpoint_steps(p) for p in list_checkpoints(run / "checkpoints")]
         raise SystemExit(f"No checkpoint of {steps} steps in {run}/checkpoints; it has {have}.")
@@ -127,7 +132,9 @@ def run_card(run: Path, game: str, steps: int | None) -> tuple[Path, dict]:
 
     card.update(steps=steps, wall_time_s=round(wall, 1), wall_time_note=how, torch=torch.__version__,
                 snapshot_of=f"checkpoint {src.name} of a run scheduled for {int(cfg['steps']):,} steps "
-                            f"(its lr and clip schedules decay over that many)")
+                            + ("(its lr and clip schedules decay over that many)" if algo == "ppo" else
+                               f"(its epsilon reaches {cfg[algo]['exploration_final_eps']} after "
+                               f"{min(int(cfg[algo]['exploration_steps']), int(cfg['steps'])):,} steps)"))
     return src, card
 
 

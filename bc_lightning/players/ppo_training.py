@@ -1,10 +1,12 @@
-"""Train a player with SB3 PPO (RL Zoo Atari hyperparameters) on the one environment factory."""
+"""Train a player on the one environment factory: SB3 PPO (the default), or DQN / QR-DQN
+(``algo=dqn|qrdqn``, :mod:`bc_lightning.players.value_training`), with RL Zoo Atari hyperparameters."""
 
 from __future__ import annotations
 
 import functools
 import json
 import logging
+import resource
 import shlex
 import sys
 import time
@@ -26,6 +28,7 @@ from bc_lightning.players.player_interface import PlayerLoadError, RandomPlayer
 from bc_lightning.players.loader import load_player
 from bc_lightning.players.sb3_zip import read_member_weights, read_sb3_zip
 from bc_lightning.players.score import action_distribution, play_games, score_player
+from bc_lightning.players.value_training import VALUE_ALGOS, build_value_model, finish_checkpoint_step, refill_steps
 
 log = logging.getLogger(__name__)
 
@@ -58,8 +61,8 @@ class _Progress(BaseCallback):
             buf = [ep["r"] for ep in self.model.ep_info_buffer]
             fps = (self.num_timesteps - self._n0) / max(time.time() - self._t0, 1e-9)
             log.info(
-                "steps %d  %.0f steps/s  mean full-game score (last %d games) %.2f",
-                self.num_timesteps, fps, len(buf), float(np.mean(buf)) if buf else float("nan"),
+                "steps %d  %.0f steps/s  mean full-game score (last %d games) %.2f  peak RSS %.0f MB",
+                self.num_timesteps, fps, len(buf), float(np.mean(buf)) if buf else float("nan"), peak_rss_mb(),
             )
         return True
 
@@ -152,19 +155,50 @@ def _command() -> str:
     return " ".join(shlex.quote(a) for a in ["python", "-m", "bc_lightning.player", *sys.argv[1:]])
 
 
+def _read_history(path: Path) -> list[dict]:
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
 def _append_jsonl(path: Path, record: dict) -> None:
     with open(path, "a") as f:
         f.write(json.dumps(record) + "\n")
 
 
+#: The algorithms ``python -m bc_lightning.player algo=...`` trains; each has its config block.
+ALGOS = ("ppo", *VALUE_ALGOS)
+
+#: The card's name for each algorithm.
+ALGORITHM_NAMES = {
+    "ppo": "PPO (stable-baselines3, RL Zoo Atari hyperparameters)",
+    "dqn": "DQN (stable-baselines3, RL Zoo Atari hyperparameters)",
+    "qrdqn": "QR-DQN (sb3-contrib, RL Zoo Atari hyperparameters)",
+}
+
+#: Counters a checkpoint's ``data`` JSON carries and a resume restores. ``_n_calls`` times the
+#: value-based target-network updates (every ``target_update_interval`` env steps).
+COUNTERS = ("num_timesteps", "_n_updates", "_episode_num", "_n_calls")
+
+
 def checkpoint_steps(path: Path) -> int:
-    """The agent steps of a checkpoint: ``ppo_<steps>_steps.zip``, as SB3's CheckpointCallback names it."""
+    """The agent steps of a checkpoint: ``<algo>_<steps>_steps.zip``, as SB3's CheckpointCallback names it."""
     return int(path.stem.split("_")[1])
 
 
 def list_checkpoints(ckpt_dir: Path) -> list[Path]:
-    """A run's checkpoints (``<out_dir>/checkpoints``), in step order."""
-    return sorted(ckpt_dir.glob("ppo_*_steps.zip"), key=checkpoint_steps)
+    """A run's checkpoints (``<out_dir>/checkpoints``), in step order (one algorithm per run)."""
+    return sorted(ckpt_dir.glob("*_*_steps.zip"), key=checkpoint_steps)
+
+
+def checkpoint_path(ckpt_dir: Path, steps: int) -> Path:
+    """The checkpoint of ``steps`` in ``ckpt_dir``, whatever the algorithm's prefix (the ``ppo_`` of
+    older runs included); a path that does not exist when there is none."""
+    found = [p for p in ckpt_dir.glob(f"*_{steps}_steps.zip") if checkpoint_steps(p) == steps]
+    return found[0] if found else ckpt_dir / f"ppo_{steps}_steps.zip"
+
+
+def peak_rss_mb() -> float:
+    """This process's peak resident memory so far, in MB (Linux reports ru_maxrss in kB)."""
+    return round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
 
 
 def _latest_checkpoint(ckpt_dir: Path) -> Path | None:
@@ -172,21 +206,26 @@ def _latest_checkpoint(ckpt_dir: Path) -> Path | None:
     return ckpts[-1] if ckpts else None
 
 
-def load_checkpoint_weights(model: PPO, path: Path) -> None:
+def load_checkpoint_weights(model, path: Path) -> None:
     """Resume ``model`` (built from the same config) from our checkpoint zip without unpickling it.
 
-    The policy and optimizer states load with ``torch.load(weights_only=True)`` and the step
-    counters come from the ``data`` JSON; the schedules are the config's, as in the first segment.
+    The policy (for DQN / QR-DQN: online and target networks) and optimizer states load with
+    ``torch.load(weights_only=True)`` and the counters come from the ``data`` JSON. The schedules
+    (learning rate, clip range, epsilon) are the config's and are positioned by ``num_timesteps``
+    against the run's ``steps``, as in the first segment.
     """
     z = read_sb3_zip(path)
     try:
         model.policy.load_state_dict(z.state_dict)
         if z.has_optimizer:
             model.policy.optimizer.load_state_dict(read_member_weights(path, "policy.optimizer.pth"))
-        for key in ("num_timesteps", "_n_updates", "_episode_num"):
-            setattr(model, key, int(z.data.get(key, 0)))
+        for key in COUNTERS:
+            if hasattr(model, key):
+                setattr(model, key, int(z.data.get(key, 0)))
+        if "exploration_rate" in z.data and hasattr(model, "exploration_rate"):
+            model.exploration_rate = float(z.data["exploration_rate"])
     except (RuntimeError, ValueError, KeyError, TypeError) as e:
-        raise PlayerLoadError(f"Checkpoint {path} does not fit this PPO configuration ({type(e).__name__}: {e}). "
+        raise PlayerLoadError(f"Checkpoint {path} does not fit this configuration ({type(e).__name__}: {e}). "
                               "Resume with the command that started the training, or use a fresh out_dir.") from None
 
 
@@ -256,26 +295,30 @@ def train_player(cfg) -> dict:
             tmp.replace(card_path)
         return card
 
-    ppo = cfg.ppo
+    algo = str(cfg.get("algo", "ppo"))
+    hp = cfg[algo]
     ckpt_dir = out / "checkpoints"
     resume = _latest_checkpoint(ckpt_dir)
     stop_at = int(cfg.stop_at) if cfg.get("stop_at") is not None and int(cfg.stop_at) < int(cfg.steps) else None
 
     def stopped(steps: int, **extra) -> dict:
         return {"game": game, "steps": steps, "stopped_at": stop_at, "schedule_steps": int(cfg.steps),
-                "snapshot": str(ckpt_dir / f"ppo_{stop_at}_steps.zip"), **extra}
+                "snapshot": str(ckpt_dir / f"{algo}_{stop_at}_steps.zip"), **extra}
 
     if stop_at is not None and resume is not None and checkpoint_steps(resume) >= stop_at:
         log.info("already at %d steps (stop_at=%d): nothing to train", checkpoint_steps(resume), stop_at)
         return stopped(checkpoint_steps(resume))
     # Worker processes (subprocess_envs) give the same games as in-process envs: each env is seeded
     # alone, so only the wall time changes (tests/test_players.py compares the two).
-    venv = make_sb3_vec_env(game, ppo.n_envs, cfg.seed, terminal_on_life_loss=True, clip_reward=True,
+    venv = make_sb3_vec_env(game, hp.n_envs, cfg.seed, terminal_on_life_loss=True, clip_reward=True,
                             subprocess=bool(cfg.get("subprocess_envs", False)))
     t0 = time.time()
     prior_wall = 0.0
     wall_file = out / "wall_time_s.txt"
-    model = build_ppo(ppo, venv, int(cfg.seed), str(cfg.get("precision", "fp32")), device)
+    if algo == "ppo":
+        model = build_ppo(hp, venv, int(cfg.seed), str(cfg.get("precision", "fp32")), device)
+    else:
+        model = build_value_model(algo, hp, venv, int(cfg.seed), int(cfg.steps), device)
     if resume is not None:
         log.info("resuming from %s", resume)
         load_checkpoint_weights(model, resume)
@@ -290,11 +333,18 @@ def train_player(cfg) -> dict:
             return self.num_timesteps < stop_at
 
     class _Wall(BaseCallback):
+        """Keeps ``wall_time_s.txt`` current, at most every 10 s (an off-policy rollout is 4 steps)."""
+
+        _last = 0.0
+
         def _on_step(self) -> bool:
             return True
 
         def _on_rollout_end(self) -> None:
-            wall_file.write_text(str(prior_wall + time.time() - t0))
+            now = time.time()
+            if now - self._last >= 10.0:
+                self._last = now
+                wall_file.write_text(str(prior_wall + now - t0))
 
     class _RecordedCheckpoint(CheckpointCallback):
         """SB3's checkpoints, each also noted in the history with the run's wall time so far, so a
@@ -314,14 +364,24 @@ def train_player(cfg) -> dict:
     history_file = out / "history.jsonl"
     # A killed segment leaves its "start" line without an "end" line; its steps are in the checkpoints.
     _append_jsonl(history_file, {"event": "start", "command": _command(), "steps": int(model.num_timesteps),
-                                 "time": time.strftime("%Y-%m-%d %H:%M:%S"), "device": device})
+                                 "time": time.strftime("%Y-%m-%d %H:%M:%S"), "device": device, "algo": algo})
+    if algo in VALUE_ALGOS and resume is not None:
+        # The replay buffer is not checkpointed: play refill_steps with the resumed network before
+        # the first update, and say so in the history.
+        finish_checkpoint_step(model)
+        model.refill_until = int(model.num_timesteps) + refill_steps(hp)
+        _append_jsonl(history_file, {"event": "refill", "from_steps": int(model.num_timesteps),
+                                     "to_steps": model.refill_until,
+                                     "exploration_rate": round(float(model.exploration_rate), 6),
+                                     "note": "replay buffer refilled by the resumed network; no update until to_steps"})
+        log.info("refilling the replay buffer for %d steps before the first update", refill_steps(hp))
     remaining = int(cfg.steps) - model.num_timesteps
     if remaining > 0:
         model.learn(
             total_timesteps=remaining,
             reset_num_timesteps=resume is None,
             callback=[
-                _RecordedCheckpoint(max(cfg.checkpoint_every // ppo.n_envs, 1), str(ckpt_dir), name_prefix="ppo"),
+                _RecordedCheckpoint(max(cfg.checkpoint_every // hp.n_envs, 1), str(ckpt_dir), name_prefix=algo),
                 _Progress(cfg.log_every),
                 _Wall(),
                 *([_StopAt()] if stop_at is not None else []),
@@ -330,10 +390,11 @@ def train_player(cfg) -> dict:
     wall = prior_wall + time.time() - t0
     venv.close()
     _append_jsonl(history_file, {"event": "end", "steps": int(model.num_timesteps),
-                                 "time": time.strftime("%Y-%m-%d %H:%M:%S"), "wall_time_s": round(time.time() - t0, 1)})
+                                 "time": time.strftime("%Y-%m-%d %H:%M:%S"), "wall_time_s": round(time.time() - t0, 1),
+                                 "peak_rss_mb": peak_rss_mb()})
     if stop_at is not None:
         # Not finished: no final zip (its presence means done). The checkpoint is the snapshot.
-        snap = ckpt_dir / f"ppo_{stop_at}_steps.zip"
+        snap = ckpt_dir / f"{algo}_{stop_at}_steps.zip"
         wall_file.write_text(str(wall))
         log.info("stopped at %d of %d steps; snapshot %s (ship it with python -m bc_lightning.players.embed %s %s "
                  "--steps %d; the same command without stop_at resumes)", model.num_timesteps, int(cfg.steps), snap,
@@ -345,16 +406,19 @@ def train_player(cfg) -> dict:
 
     card = {
         "game": game,
-        "algorithm": "PPO (stable-baselines3, RL Zoo Atari hyperparameters)",
-        "hyperparameters": {k: ppo[k] for k in ppo},
+        "algorithm": ALGORITHM_NAMES[algo],
+        "algo": algo,
+        "hyperparameters": {k: hp[k] for k in hp},
         "steps": int(model.num_timesteps),
         "wall_time_s": round(wall, 1),
         "seed": int(cfg.seed),
         "training_precision": str(cfg.get("precision", "fp32")),
         # The last segment's device; each segment's is in the history's "start" events.
         "training_device": device,
+        # The largest peak resident memory of any segment (a value-based run's is mostly its buffer).
+        "peak_rss_mb": max((e.get("peak_rss_mb", 0.0) for e in _read_history(history_file)), default=None),
         "command": _command(),
-        "history": [json.loads(line) for line in history_file.read_text().splitlines() if line.strip()],
+        "history": _read_history(history_file),
         "torch": torch.__version__,
         "file": final_zip.name,
         "file_bytes": final_zip.stat().st_size,
