@@ -66,7 +66,7 @@ _NAMES = {"trajectories": "trajectories", "episodes": "episodes", "conditions": 
 #: Precision values that are the paper's fp32.
 _FP32 = ("32-true", "32", 32)
 #: Player loaders (``player._target_``) -> what they give, for the label.
-_PLAYER_KINDS = {"load_embedded": "embedded PPO", "load_hub": "SB3 zoo DQN", "load_file": "file"}
+_PLAYER_KINDS = {"load_embedded": "embedded", "load_hub": "SB3 zoo DQN", "load_file": "file"}
 
 
 def _protocol_differences(prefix: str, ours, paper: dict, unit: str) -> list[str]:

@@ -51,8 +51,10 @@ qrdqn:
   exploration_final_eps: 0.01
   n_quantiles: 200
   optimize_memory_usage: true
-  refill_steps: 50000     # a resumed run's buffer refill before its first update (not in the zoo: its runs
-                          # never resume). learning_starts (100) would train a grown network on 100 frames
+  refill_steps: 20000     # a resumed run's buffer refill before its first update (not in the zoo: its runs
+                          # never resume). learning_starts (100) would train a grown network on 100 frames;
+                          # the refill's steps count against `steps` and epsilon's schedule, so each resume
+                          # spends 20k steps (2% of 1M, about a minute: no updates) without learning
 
 # RL Zoo (hyperparams/dqn.yml, atari) for DQN, as written there; max_grad_norm is SB3's default.
 dqn:

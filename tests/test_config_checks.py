@@ -93,6 +93,10 @@ CATALOGUE = [
     ("player", ["stop_at=150000"], "stop_at=150000"),
     ("player", ["device=tpu"], "device='tpu'"),
     ("player", ["subprocess_envs=maybe"], "subprocess_envs"),
+    ("player", ["algo=sarsa"], "algo='sarsa'"),
+    ("player", ["algo=qrdqn", "precision=bf16"], "precision=bf16 is invalid with algo=qrdqn"),
+    ("player", ["algo=qrdqn", "qrdqn.buffer_size=0"], "qrdqn.buffer_size=0"),
+    ("player", ["algo=dqn", "dqn.exploration_final_eps=2"], "dqn.exploration_final_eps=2"),
     # Only where torch sees no GPU (CI, laptops): there, asking for one is refused before any work.
     *([("player", ["device=cuda"], "device=cuda")] if not torch.cuda.is_available() else []),
 ]

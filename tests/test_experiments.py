@@ -89,7 +89,7 @@ def test_protocol_deviations_are_empty_only_for_the_paper_protocol():
                                               "eval.interpolatory.sticky_p=0.0", "eval.extrapolatory.conditions=[[30,1]]"])
     assert protocol_deviations(paper, player=_PaperPlayer()) == []
     # Every player this project can load is not the paper's: the label says so.
-    assert protocol_deviations(paper) == ["player embedded PPO (paper: SB2 zoo v1.4 DQN)"]
+    assert protocol_deviations(paper) == ["player embedded (paper: SB2 zoo v1.4 DQN)"]
     assert protocol_deviations(reduced, player=_PaperPlayer()) == [
         "trajectories 30 (paper 300)", "capped at 5000 steps per trajectory", "epochs 10 (paper 20)",
         "interpolatory sticky p 0.0 (paper 0.25)", "extrapolatory episodes 60 (paper 300)",
@@ -129,7 +129,7 @@ KNOBS = [
     (["eval.extrapolatory.max_steps=500"], "extrapolatory capped at 500 steps per episode"),
     (["player=hub"], "player SB3 zoo DQN (paper: SB2 zoo v1.4 DQN)"),
     (["player=file", "player.path=/agents/ppo_breakout.zip"], "player ppo_breakout.zip (paper: SB2 zoo v1.4 DQN)"),
-    (["player=embedded"], "player embedded PPO (paper: SB2 zoo v1.4 DQN)"),
+    (["player=embedded"], "player embedded (paper: SB2 zoo v1.4 DQN)"),
 ]
 
 
@@ -234,9 +234,11 @@ def test_table3_skips_and_lists_games_without_a_player(tmp_path, cache, monkeypa
     assert "Not run, no player available (nothing was substituted): Qbert" in md.read_text()
 
 
-def test_two_point_sweep_writes_summary_with_winner(tmp_path):
-    """hparams_search=mspacman_cnn narrowed to 2 points on the quick preset, with a real multirun."""
-    import gymnasium  # noqa: F401
+def test_a_diverging_point_is_recorded_and_a_rerun_skips_finished_points(tmp_path):
+    """A real 2-point multirun of the Combined VAE grid where lr=10 diverges at once: that point is
+    recorded as failed with its reason (naming no checkpoint that does not exist), the other runs,
+    sweep_summary.md is written with the winner beside Table II; the same command again runs
+    nothing, and the same folder with another grid is refused in one line."""
     from stable_baselines3 import PPO
 
     from bc_lightning.envs import make_sb3_vec_env
@@ -245,20 +247,41 @@ def test_two_point_sweep_writes_summary_with_winner(tmp_path):
     PPO("CnnPolicy", venv, device="cpu", seed=0).save(tmp_path / "mspacman.zip")
     venv.close()
     sweep = tmp_path / "sweep"
-    cmd = [sys.executable, "-m", "bc_lightning.train", "hparams_search=mspacman_cnn", "experiment=quick",
-           "player=file", f"player.path={tmp_path / 'mspacman.zip'}", f"paths.cache_dir={tmp_path / 'cache'}",
-           "data.protocol.max_steps=150", "model.lr=1e-3,1e-2", "model.l2=1e-4", "eval.interpolatory.episodes=2",
-           "eval.extrapolatory.episodes=1", "callbacks.progress_bar=null", "trainer.limit_train_batches=5",
-           f"hydra.sweep.dir={sweep}"]
-    subprocess.run(cmd, check=True, capture_output=True, cwd=REPO, timeout=600)
-    jobs = sorted(sweep.glob("*/results.json"))
-    assert len(jobs) == 2
-    assert {json.loads(p.read_text())["game"] for p in jobs} == {"MsPacman"}
+
+    def run(lrs: str):
+        cmd = [sys.executable, "-m", "bc_lightning.train", "hparams_search=mspacman_combined", "experiment=quick",
+               "player=file", f"player.path={tmp_path / 'mspacman.zip'}", f"paths.cache_dir={tmp_path / 'cache'}",
+               "data.protocol.max_steps=150", f"model.lr={lrs}", "model.l2=1e-4", "callbacks.algorithm1=null",
+               "callbacks.synthetic_frames=null", "callbacks.progress_bar=null", "trainer.limit_train_batches=5",
+               "torch_threads=1", f"hydra.sweep.dir={sweep}"]
+        return subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, timeout=600)
+
+    first = run("1e-3,10")
+    assert first.returncode == 0, first.stderr[-2000:]
+    res = {p.parent.name: json.loads(p.read_text()) for p in sweep.glob("*/results.json")}
+    assert len(res) == 2
+    bad = next(r for r in res.values() if r.get("status") == "failed")
+    assert "non-finite loss" in bad["reason"] and "No checkpoint was written before it" in bad["reason"]
+    assert "last good checkpoint" not in bad["reason"]
     text = (sweep / "sweep_summary.md").read_text()
     rows = [ln for ln in text.splitlines() if ln.startswith("| ") and "model.lr=" in ln]
-    assert len(rows) == 2
-    assert sum(("model.lr=1e-3" in r) or ("model.lr=0.001" in r) for r in rows) == 1
-    assert sum("(winner)" in r for r in rows) == 1 and "Winner:" in text
+    assert len(rows) == 2 and sum("failed: non-finite loss" in r for r in rows) == 1
+    assert "(winner)" in next(r for r in rows if "model.lr=0.001" in r)
+    assert "2 points (1 failed)" in text and "the paper's Table II: `model.lr=0.001" in text
+
+    mtimes = {p: p.stat().st_mtime_ns for p in sweep.glob("*/results.json")}
+    again = run("1e-3,10")
+    assert again.returncode == 0 and again.stdout.count("sweep point already") + again.stderr.count(
+        "sweep point already") == 2
+    assert {p: p.stat().st_mtime_ns for p in sweep.glob("*/results.json")} == mtimes
+
+    other = run("1e-2,10")
+    assert other.returncode == 2
+    lines = [ln for ln in other.stderr.splitlines() if ln.startswith("error:")]
+    assert len(lines) == 1 and "holds another sweep point (model.lr=0.001, not model.lr=0.01)" in lines[0]
+    assert "Traceback" not in other.stderr
+    # The refused re-run rewrote Hydra's own overrides.yaml; the summary still names what ran.
+    assert "model.lr=0.001" in (sweep / "sweep_summary.md").read_text()
 
 
 @pytest.mark.parametrize("nb", ["01_dataset.ipynb", "02_latent_space.ipynb", "03_results.ipynb"])

@@ -35,3 +35,45 @@ def test_long_run_script_is_read_whole_before_it_runs(name, tmp_path):
     time.sleep(0.3)
     demo.write_text("# a longer first line shifts every later offset\nset -eu\n{\necho edited\nexit\n}\n")
     assert proc.communicate(timeout=10)[0] == "original\n"
+
+
+def test_in_progress_keeps_one_resumable_checkpoint_and_restores_only_forward(tmp_path):
+    """results/players/in_progress.sh: save keeps the latest checkpoint of a run with its history and
+    config, and a README line with the resume command; restore copies it into players_out/ unless
+    that holds a checkpoint as far along; drop removes the folder (and the README with the last run)."""
+    import json
+    import os
+
+    script = ROOT / "results" / "players" / "in_progress.sh"
+    run = tmp_path / "players_out" / "MsPacman-qrdqn"
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "logs" / ".hydra").mkdir(parents=True)
+    for n in (50000, 100000):
+        (run / "checkpoints" / f"qrdqn_{n}_steps.zip").write_bytes(b"zip %d" % n)
+    cmd = "python -m bc_lightning.player game=MsPacman algo=qrdqn steps=1000000"
+    (run / "history.jsonl").write_text(json.dumps({"event": "start", "command": cmd, "steps": 0}) + "\n")
+    (run / "wall_time_s.txt").write_text("12.5")
+    (run / "logs" / ".hydra" / "config.yaml").write_text("algo: qrdqn\n")
+    env = {**os.environ, "BC_ROOT": str(tmp_path)}
+
+    def sh(*args):
+        return subprocess.run(["bash", str(script), *args], capture_output=True, text=True, env=env, check=False)
+
+    assert sh("save", str(run)).returncode == 0
+    kept = tmp_path / "in_progress" / "MsPacman-qrdqn"
+    assert [p.name for p in (kept / "checkpoints").iterdir()] == ["qrdqn_100000_steps.zip"]
+    assert (kept / "logs" / ".hydra" / "config.yaml").is_file() and (kept / "wall_time_s.txt").read_text() == "12.5"
+    line = (tmp_path / "in_progress" / "README.md").read_text().splitlines()[-1]
+    assert "100000 steps" in line and f"in_progress.sh restore MsPacman-qrdqn && {cmd}" in line
+
+    import shutil
+
+    shutil.rmtree(tmp_path / "players_out")
+    r = sh("restore", "MsPacman-qrdqn")
+    assert r.returncode == 0 and "restored" in r.stdout
+    assert (run / "checkpoints" / "qrdqn_100000_steps.zip").read_bytes() == b"zip 100000"
+    (run / "checkpoints" / "qrdqn_150000_steps.zip").write_bytes(b"newer")
+    assert "nothing restored" in sh("restore", "MsPacman-qrdqn").stdout
+    assert sh("drop", "MsPacman-qrdqn").returncode == 0 and not (tmp_path / "in_progress").exists()
+    bad = sh("restore", "nothing-here")
+    assert bad.returncode == 2 and bad.stderr.startswith("error: no in_progress/nothing-here")

@@ -427,6 +427,10 @@ def train_player(cfg) -> dict:
             "Train another player with the same command, e.g. `python -m bc_lightning.player game=MsPacman "
             "steps=10000000 subprocess_envs=true` on a GPU machine (device=auto uses it), or on a CPU at about "
             "1.6 h per 1M steps per core with fp32 updates."
+        ) if algo == "ppo" else (
+            "Optimizer state and replay buffer not shipped; the target network is in the file, the greedy "
+            "player uses the online network. Load with bc_lightning (player=file or player=embedded). Each "
+            "resumed segment refilled the replay buffer before its first update (the history's refill events)."
         ),
     }
     card.update(evaluate_card(final_zip, game, cfg.eval_episodes, cfg.eval_seed))

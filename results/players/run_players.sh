@@ -8,6 +8,10 @@
 # exists is skipped by the command itself (it only re-scores).
 #   lane A: Enduro, Qbert, BeamRider        lane B: SpaceInvaders, Seaquest, MsPacman
 #   lane C (run_players.sh C, on its own): MsPacman on a 10M schedule in players_out/MsPacman-10M
+#   lane Q (run_players.sh Q, on its own, both cores): MsPacman's QR-DQN player (algo=qrdqn, RL Zoo
+#   Atari hyperparameters, a 1M-step run) in players_out/MsPacman-qrdqn; restored from in_progress/
+#   first, so a fresh clone goes on where the last machine stopped; every 50k-step checkpoint from
+#   500k on is offered for shipping (the first that passes MsPacman's floor becomes the default)
 #   lane G (run_players.sh G, on a GPU machine): the same run, its PPO on the GPU (device=cuda) and
 #   its 8 games in worker processes (subprocess_envs=true); C and G share players_out/MsPacman-10M,
 #   so either lane resumes the other's checkpoints
@@ -63,12 +67,29 @@ long_run() {  # game steps milestones...: a new run on a longer schedule, each m
   done
   job "$out" "$game" "$n" && ship "$out" "$game"
 }
+qrdqn_run() {  # MsPacman QR-DQN: one 1M-step segment; each 50k checkpoint from 500k on is offered for shipping
+  # One segment, not stop_at milestones: a resume refills the replay buffer (50k steps without updates).
+  local out=players_out/MsPacman-qrdqn m pid
+  results/players/in_progress.sh restore MsPacman-qrdqn || true
+  job "$out" MsPacman 1000000 algo=qrdqn checkpoint_every=50000 log_every=10000 precision=fp32 \
+    torch_threads=${THREADS:-2} & pid=$!
+  for m in $(seq 500000 50000 1000000); do
+    [ -f bc_lightning/players/embedded/MsPacman.zip ] && break
+    # The history notes a checkpoint once its zip is written whole.
+    saved() { grep -q "\"event\": \"checkpoint\", \"steps\": $m," "$out/history.jsonl" 2>/dev/null; }
+    while ! saved && kill -0 $pid 2>/dev/null; do sleep 60; done
+    saved || break
+    ship "$out" MsPacman --steps "$m"
+  done
+  wait $pid
+}
 case "${1:-both}" in
   A) lane Enduro Qbert BeamRider ;;
   B) lane SpaceInvaders Seaquest MsPacman ;;
   # MsPacman's greedy player scored below random after the 2M schedule (results/players/beamrider_mspacman.md):
   # the RL Zoo's 10M schedule, one lane, checked for shipping every 2M steps.
   C) long_run MsPacman 10000000 2000000 4000000 6000000 8000000 ;;
+  Q) qrdqn_run ;;
   G) common="$common device=cuda subprocess_envs=true"; long_run MsPacman 10000000 2000000 4000000 6000000 8000000 ;;
   *) lane Enduro Qbert BeamRider & lane SpaceInvaders Seaquest MsPacman; wait ;;
 esac
