@@ -10,7 +10,9 @@ the full traceback instead, and Ctrl-C exits quietly.
 from __future__ import annotations
 
 import errno
+import math
 import os
+import re
 import sys
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
@@ -66,14 +68,17 @@ def check_int(cfg: DictConfig, key: str, lo: int | None = None, *, none_ok: bool
 
 def check_float(cfg: DictConfig, key: str, lo: float, hi: float | None = None, *, lo_open: bool = False,
                 hi_open: bool = False, hint: str = "") -> float:
-    """``cfg[key]`` as a number in the interval [lo, hi] (bounds open where asked); else ConfigError."""
+    """``cfg[key]`` as a finite number in the interval [lo, hi] (bounds open where asked); else ConfigError.
+
+    Infinity is refused too: no setting of this project means anything at inf (``model.alpha=inf``
+    used to pass and the run died at its first step, blaming the learning rate)."""
     value = _get(cfg, key)
     lb, hb = "(" if lo_open else "[", ")" if hi_open else "]"
-    want = f"a number in {lb}{lo}, {'inf' if hi is None else hi}{hb}{hint}"
+    want = f"a finite number in {lb}{lo}, {'inf' if hi is None else hi}{hb}{hint}"
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise _bad(key, value, want)
     v = float(value)
-    if v != v or v < lo or (lo_open and v == lo) or (hi is not None and (v > hi or (hi_open and v == hi))):
+    if not math.isfinite(v) or v < lo or (lo_open and v == lo) or (hi is not None and (v > hi or (hi_open and v == hi))):
         raise _bad(key, value, want)
     return v
 
@@ -220,6 +225,10 @@ def check_player_cfg(cfg: DictConfig) -> None:
             raise ConfigError("player=file needs player.path=<agent.zip>.")
         if not Path(str(path)).expanduser().is_file():
             raise ConfigError(f"player.path={path!r} is invalid: no such file. Give the path of an SB3 agent zip.")
+    pin = OmegaConf.select(cfg, "player.sha256", default=None)
+    if pin is not None and not re.fullmatch(r"[0-9a-fA-F]{64}", str(pin)):
+        raise ConfigError(f"player.sha256={pin!r} is invalid: a sha256 is 64 hex digits (sha256sum <file> prints it). "
+                          "Give the whole digest, or null for no pin.")
 
 
 def check_workers(cfg: DictConfig, prefix: str) -> None:
@@ -324,6 +333,7 @@ def check_train(cfg: DictConfig) -> None:
     check_game_cfg(cfg)
     check_int(cfg, "seed", 0)
     check_int(cfg, "torch_threads", 1, none_ok=True)
+    check_float(cfg, "checkpoint_every_min", 0.0, lo_open=True, hint=" (minutes between in-epoch saves of last.ckpt)")
     check_player_cfg(cfg)
     check_data(cfg, training=True)
     name = check_model(cfg)

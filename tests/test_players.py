@@ -206,8 +206,9 @@ def test_file_player_any_sb3_algorithm(tmp_path, algo):
 
 
 def test_wrong_action_count_names_both(tmp_path):
-    with pytest.raises(PlayerLoadError, match=r"emits 4 actions, but Pong has 6"):
+    with pytest.raises(PlayerLoadError, match=r"emits 4 actions, but Pong has 6") as e:
         load_file(str(EMBEDDED_DIR / "Breakout.zip"), "Pong")
+    assert "<zip of a Pong agent>" in str(e.value) and "{game}" not in str(e.value)
 
 
 def test_wrong_observation_space_refused(tmp_path):

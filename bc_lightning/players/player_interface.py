@@ -70,7 +70,7 @@ def check_player_fits(player: Player, game: str, n_actions: int) -> None:
         raise PlayerLoadError(
             f"Player {player.name!r} emits {player.n_actions} actions, but {game} has {n_actions}. "
             f"Use a player trained on {game} (player=embedded, player=hub, or player=file "
-            "player.path=<zip of a {game} agent>)."
+            f"player.path=<zip of a {game} agent>)."
         )
 
 

@@ -62,11 +62,12 @@ def load_embedded(game: str, variant: str | None = None, sha256: str | None = No
             f"Train one with `python -m bc_lightning.player game={game}` and pass it with "
             "player=file player.path=<zip>, or use player=hub where the network is reachable."
         )
-    # The default variant keeps its historical name: it is part of every dataset manifest.
-    name = f"embedded-ppo-{game}" if path.stem == game else f"embedded-{path.stem}"
+    card = json.loads(path.with_suffix(".json").read_text())
+    # The default variant keeps its historical name, embedded-ppo-<Game>: it is part of every dataset
+    # manifest. A default trained otherwise (MsPacman's QR-DQN) is named by its card's algorithm.
+    name = f"embedded-{card.get('algo', 'ppo')}-{game}" if path.stem == game else f"embedded-{path.stem}"
     player = load_player(path, game, sha256=sha256, name=name, source="embedded")
     # A player shipped below its skill test (--keep-failing) says so in every result made with it.
-    card = json.loads(path.with_suffix(".json").read_text())
     if card.get("plays_its_game") is False:
         player.fails_skill_test = card.get("plays_its_game_note", "fails its card's skill test")
     return player

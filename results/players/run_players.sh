@@ -8,7 +8,7 @@
 # exists is skipped by the command itself (it only re-scores).
 #   lane A: Enduro, Qbert, BeamRider        lane B: SpaceInvaders, Seaquest, MsPacman
 #   lane C (run_players.sh C, on its own): MsPacman on a 10M schedule in players_out/MsPacman-10M
-#   lane Q (run_players.sh Q, on its own, both cores): MsPacman's QR-DQN player (algo=qrdqn, RL Zoo
+#   lane Q (run_players.sh Q, one torch thread: two threads beside other work lose most of their speed): MsPacman's QR-DQN player (algo=qrdqn, RL Zoo
 #   Atari hyperparameters, a 1M-step run) in players_out/MsPacman-qrdqn; restored from in_progress/
 #   first, so a fresh clone goes on where the last machine stopped; every 50k-step checkpoint from
 #   500k on is offered for shipping (the first that passes MsPacman's floor becomes the default)
@@ -72,7 +72,7 @@ qrdqn_run() {  # MsPacman QR-DQN: one 1M-step segment; each 50k checkpoint from 
   local out=players_out/MsPacman-qrdqn m pid
   results/players/in_progress.sh restore MsPacman-qrdqn || true
   job "$out" MsPacman 1000000 algo=qrdqn checkpoint_every=50000 log_every=10000 precision=fp32 \
-    torch_threads=${THREADS:-2} & pid=$!
+    torch_threads=${THREADS:-1} & pid=$!
   for m in $(seq 500000 50000 1000000); do
     [ -f bc_lightning/players/embedded/MsPacman.zip ] && break
     # The history notes a checkpoint once its zip is written whole.
