@@ -30,7 +30,14 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 EMBEDDED = [(g, v) for g in embedded_games() for v in embedded_variants(g)]
 
 
-@pytest.mark.parametrize(("game", "variant"), EMBEDDED, ids=[f"{g}-{v}" for g, v in EMBEDDED])
+def _tiered(cases: list[tuple[str, str]], keep) -> list:
+    """``cases`` as params, those for which ``keep`` is false marked slow (CI's second tier)."""
+    return [pytest.param(g, v, id=f"{g}-{v}", marks=() if keep(i, g, v) else pytest.mark.slow)
+            for i, (g, v) in enumerate(cases)]
+
+
+# The default tier plays every game's default player; the Breakout ladder's rungs run in the slow tier.
+@pytest.mark.parametrize(("game", "variant"), _tiered(EMBEDDED, lambda i, g, v: v == "default"))
 def test_embedded_player_card_and_play(game, variant):
     """Each shipped player has a complete card, and on fixed seeds (bounded steps) it earns clearly
     more than a random player."""
@@ -91,7 +98,8 @@ def _card(game: str, variant: str) -> dict:
 FP16 = [(g, v) for g, v in EMBEDDED if _card(g, v).get("weights_dtype") == "float16"]
 
 
-@pytest.mark.parametrize(("game", "variant"), FP16, ids=[f"{g}-{v}" for g, v in FP16])
+# The default tier replays one fp16 player (10,000+ observations each); the others run in the slow tier.
+@pytest.mark.parametrize(("game", "variant"), _tiered(FP16, lambda i, g, v: i == 0))
 def test_fp16_player_selects_the_fp32_actions_on_its_own_dataset(game, variant):
     """An fp16 player replays the protocol's first 10,000+ observations of its own dataset and
     selects, at every one, the action its float32 weights selected (the hash the card recorded

@@ -102,7 +102,7 @@ def test_quick_combined_end_to_end_with_tensorboard(tmp_path, cache):
     assert "synthetic/frames" in tags["images"], "Combined VAE: synthetic frames at the end of training"
 
 
-@pytest.mark.parametrize("model", ["cnn", "separate"])
+@pytest.mark.parametrize("model", ["cnn", pytest.param("separate", marks=pytest.mark.slow)])
 def test_quick_other_models(tmp_path, cache, model):
     from bc_lightning.train import train
 
@@ -175,6 +175,7 @@ def test_killed_run_resumes_with_ckpt_path_last(tmp_path, cache):
     assert not list(last.parent.glob("last-v*.ckpt"))
 
 
+@pytest.mark.slow
 def test_resuming_a_finished_run_never_empties_its_results(tmp_path, cache):
     """A finished run resumed keeps its results; one killed during its final evaluation (last.ckpt
     at the final epoch, no results.json yet) is completed: final validation and Algorithm 1."""
@@ -200,6 +201,7 @@ def test_resuming_a_finished_run_never_empties_its_results(tmp_path, cache):
     assert json.loads((tmp_path / "results.json").read_text())["val_acc_final"] == first["val_acc_final"]
 
 
+@pytest.mark.slow
 def test_ddp_two_cpu_ranks_train_disjoint_shards(tmp_path, cache):
     from types import SimpleNamespace
 
