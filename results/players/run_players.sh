@@ -68,7 +68,7 @@ long_run() {  # game steps milestones...: a new run on a longer schedule, each m
   job "$out" "$game" "$n" && ship "$out" "$game"
 }
 qrdqn_run() {  # MsPacman QR-DQN: one 1M-step segment; each 50k checkpoint from 500k on is offered for shipping
-  # One segment, not stop_at milestones: a resume refills the replay buffer (50k steps without updates).
+  # One segment, not stop_at milestones: a resume refills the replay buffer (20k steps without updates).
   local out=players_out/MsPacman-qrdqn m pid
   results/players/in_progress.sh restore MsPacman-qrdqn || true
   job "$out" MsPacman 1000000 algo=qrdqn checkpoint_every=50000 log_every=10000 precision=fp32 \
