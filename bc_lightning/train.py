@@ -321,10 +321,9 @@ def train_point(cfg: DictConfig) -> dict:
         reason = point_failure(e)
         if reason is None:
             raise
-        from hydra.core.hydra_config import HydraConfig
+        from bc_lightning.config_checks import model_name_of
 
-        model = HydraConfig.get().runtime.choices.get("model", "?")
-        return failed_point(out_dir, str(cfg.game.name), str(model), reason, time.time() - t0)
+        return failed_point(out_dir, str(cfg.game.name), model_name_of(cfg), reason, time.time() - t0)
 
 
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="train")

@@ -26,7 +26,7 @@ from bc_lightning.players.half_precision import fp16_check, halve_weights
 from bc_lightning.players.loader import load_player
 from bc_lightning.players.sources import embedded_path
 from bc_lightning.players.ppo_training import (ALGORITHM_NAMES, checkpoint_path, checkpoint_steps, evaluate_card,
-                                               list_checkpoints, strip_optimizer)
+                                               list_checkpoints, read_history, strip_optimizer)
 
 log = logging.getLogger(__name__)
 
@@ -63,10 +63,6 @@ def training_curve(run: Path) -> list[list[float]]:
     return [[k, curve[k]] for k in sorted(curve)]
 
 
-def _history(run: Path) -> list[dict]:
-    return [json.loads(x) for x in (run / "history.jsonl").read_text().splitlines() if x.strip()]
-
-
 def snapshot_wall_time(history: list[dict], steps: int, ckpt: Path) -> tuple[float, str]:
     """Wall time the run had spent when it saved the checkpoint of ``steps``, and how it was found.
 
@@ -98,7 +94,7 @@ def snapshot_wall_time(history: list[dict], steps: int, ckpt: Path) -> tuple[flo
 
 def run_card(run: Path, game: str, steps: int | None) -> tuple[Path, dict]:
     """The source zip (final, or the checkpoint of ``steps``) and the card fields from the run."""
-    history = _history(run)
+    history = read_history(run / "history.jsonl")
     cfg = yaml.safe_load((run / "logs" / ".hydra" / "config.yaml").read_text())
     algo = cfg.get("algo", "ppo")  # runs from before algo= were PPO
     card = {

@@ -155,7 +155,8 @@ def _command() -> str:
     return " ".join(shlex.quote(a) for a in ["python", "-m", "bc_lightning.player", *sys.argv[1:]])
 
 
-def _read_history(path: Path) -> list[dict]:
+def read_history(path: Path) -> list[dict]:
+    """A run's ``history.jsonl``: one dict per segment start, refill, checkpoint and end."""
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
 
@@ -163,9 +164,6 @@ def _append_jsonl(path: Path, record: dict) -> None:
     with open(path, "a") as f:
         f.write(json.dumps(record) + "\n")
 
-
-#: The algorithms ``python -m bc_lightning.player algo=...`` trains; each has its config block.
-ALGOS = ("ppo", *VALUE_ALGOS)
 
 #: The card's name for each algorithm.
 ALGORITHM_NAMES = {
@@ -404,6 +402,7 @@ def train_player(cfg) -> dict:
     model.save(full)
     strip_optimizer(full, final_zip)
 
+    history = read_history(history_file)
     card = {
         "game": game,
         "algorithm": ALGORITHM_NAMES[algo],
@@ -416,9 +415,9 @@ def train_player(cfg) -> dict:
         # The last segment's device; each segment's is in the history's "start" events.
         "training_device": device,
         # The largest peak resident memory of any segment (a value-based run's is mostly its buffer).
-        "peak_rss_mb": max((e.get("peak_rss_mb", 0.0) for e in _read_history(history_file)), default=None),
+        "peak_rss_mb": max((e.get("peak_rss_mb", 0.0) for e in history), default=None),
         "command": _command(),
-        "history": _read_history(history_file),
+        "history": history,
         "torch": torch.__version__,
         "file": final_zip.name,
         "file_bytes": final_zip.stat().st_size,
