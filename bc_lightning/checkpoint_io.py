@@ -14,6 +14,8 @@ from pathlib import Path
 
 import torch
 
+from bc_lightning.utils import not_a_file
+
 
 class CheckpointLoadError(ValueError):
     """A checkpoint is missing, corrupt, or carries code."""
@@ -25,8 +27,8 @@ def load_checkpoint(path: str | Path) -> dict:
     Raises CheckpointLoadError; its message never suggests loading the file unsafely.
     """
     path = Path(path)
-    if not path.is_file():
-        raise CheckpointLoadError(f"Checkpoint {path} does not exist.")
+    if why := not_a_file(path):
+        raise CheckpointLoadError(f"Checkpoint {path}: {why}. Give the path of a .ckpt file.")
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as e:

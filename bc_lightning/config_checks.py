@@ -22,6 +22,7 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from bc_lightning.env_rules import PAPER_RULES
+from bc_lightning.utils import not_a_file
 
 #: Exit code of an error the project expects (a bad value, a bad file), as argparse uses.
 USER_ERROR_EXIT = 2
@@ -223,8 +224,9 @@ def check_player_cfg(cfg: DictConfig) -> None:
         path = _get(cfg, "player.path")
         if not path:
             raise ConfigError("player=file needs player.path=<agent.zip>.")
-        if not Path(str(path)).expanduser().is_file():
-            raise ConfigError(f"player.path={path!r} is invalid: no such file. Give the path of an SB3 agent zip.")
+        if why := not_a_file(str(path)):
+            raise ConfigError(f"player.path={path!r} is invalid: {why}. Give the path of an SB3 agent .zip or SB2 "
+                              "zoo .pkl file.")
     pin = OmegaConf.select(cfg, "player.sha256", default=None)
     if pin is not None and not re.fullmatch(r"[0-9a-fA-F]{64}", str(pin)):
         raise ConfigError(f"player.sha256={pin!r} is invalid: a sha256 is 64 hex digits (sha256sum <file> prints it). "
@@ -306,8 +308,8 @@ def check_ckpt(path: str | Path, cfg: DictConfig, model_name: str, what: str | N
 
     what = what or f"ckpt_path={str(path)!r}"
     p = Path(path).expanduser()
-    if not p.is_file():
-        raise ConfigError(f"{what} is invalid: no such file. Give a .ckpt file, or ckpt_path=last.")
+    if why := not_a_file(p):
+        raise ConfigError(f"{what} is invalid: {why}. Give a .ckpt file, or ckpt_path=last.")
     from bc_lightning.checkpoint_io import load_checkpoint
 
     # The one safe reader: its error names the file and says whether it carries code or is corrupt.
@@ -387,8 +389,8 @@ def check_evaluate(cfg: DictConfig) -> None:
     if not ckpts:
         raise ConfigError("checkpoints=[] is empty: give the imitators to evaluate, checkpoints=[path/a.ckpt,path/b.ckpt].")
     for p in ckpts:
-        if not Path(str(p)).expanduser().is_file():
-            raise ConfigError(f"checkpoints: {str(p)!r} does not exist. Give existing .ckpt files.")
+        if why := not_a_file(str(p)):
+            raise ConfigError(f"checkpoints: {str(p)!r} {why}. Give existing .ckpt files.")
     names = list(_get(cfg, "conditions") or [])
     if not names:
         raise ConfigError("conditions=[] is empty: choose from conditions=[interpolatory,extrapolatory].")
@@ -404,8 +406,8 @@ def check_evaluate(cfg: DictConfig) -> None:
 def check_synthesize(cfg: DictConfig) -> None:
     check_game_cfg(cfg)
     ckpt = _get(cfg, "ckpt")
-    if not ckpt or not Path(str(ckpt)).expanduser().is_file():
-        raise ConfigError(f"ckpt={ckpt!r} is invalid: no such file. Give a combined or separate checkpoint, ckpt=<path>.")
+    if why := not_a_file(str(ckpt)):
+        raise ConfigError(f"ckpt={ckpt!r} is invalid: {why}. Give a combined or separate checkpoint, ckpt=<path>.")
     check_choice(cfg, "prior", ("empirical", "standard"))
     check_int(cfg, "samples", 1)
     check_int(cfg, "top_k", 1)
@@ -464,8 +466,8 @@ def check_player_training(cfg: DictConfig) -> None:
         else:
             check_float(cfg, "dqn.max_grad_norm", 0.0, lo_open=True)
     path = cfg.get("evaluate_path")
-    if path is not None and not Path(str(path)).expanduser().is_file():
-        raise ConfigError(f"evaluate_path={path!r} is invalid: no such file. Give a player zip.")
+    if path is not None and (why := not_a_file(str(path))):
+        raise ConfigError(f"evaluate_path={path!r} is invalid: {why}. Give a player zip.")
 
 
 # --- the CLI error handler -------------------------------------------------------------------------

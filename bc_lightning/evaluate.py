@@ -17,6 +17,7 @@ from bc_lightning import conf_dir
 from bc_lightning.config_checks import check_evaluate, cli_errors, run_cli
 from bc_lightning.console import quiet_console
 from bc_lightning.paper import join_label, protocol_deviations
+from bc_lightning.recorded_paths import write_record_json
 
 log = logging.getLogger(__name__)
 
@@ -91,7 +92,7 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
             for n in imitators
         },
     }
-    (out_dir / "results.json").write_text(json.dumps(results, indent=2))
+    write_record_json(out_dir / "results.json", results)
     return results
 
 

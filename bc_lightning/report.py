@@ -29,12 +29,19 @@ from bc_lightning.paper import (
     player_phrase,
 )
 from bc_lightning.players.score import entropy_bits
+from bc_lightning.recorded_paths import portable_path, resolve_recorded_path
 
 log = logging.getLogger(__name__)
 
 
 #: Preference among the weights an evaluation scored, best first (``--weights any``).
 WEIGHTS = ("best", "final", "unknown")
+
+
+def _recorded(value: str | None, results_file: Path) -> str | None:
+    """A checkpoint path as a results file records it, resolved against that file's folder, so
+    that an evaluation and the training run it scored match wherever the folders were copied."""
+    return resolve_recorded_path(value, results_file.parent) if value else None
 
 
 def _weights_of(entry: dict, checkpoint: str | None, default: str) -> str:
@@ -64,10 +71,11 @@ def _read(root: Path) -> tuple[list[dict], list[dict], list[dict], list[str]]:
             skipped.append({**base, "model": r.get("model"), "reason": r.get("reason", r["status"])})
         elif "imitators" in r:  # an evaluate run: one evaluation per imitator
             for n, v in r["imitators"].items():
-                evals.append({**base, "model": v.get("model", n), "checkpoint": v.get("checkpoint"), "entry": v,
+                evals.append({**base, "model": v.get("model", n), "checkpoint": _recorded(v.get("checkpoint"), p), "entry": v,
                               "weights": _weights_of(v, v.get("checkpoint"), "unknown"), "epoch": v.get("epoch")})
         elif "model" in r:  # a training run, with the end-of-fit evaluation when it ran one
-            run = {**base, "model": r["model"], "checkpoints": r.get("checkpoints") or {}, "results": r}
+            run = {**base, "model": r["model"], "results": r,
+                   "checkpoints": {k: _recorded(c, p) for k, c in (r.get("checkpoints") or {}).items()}}
             runs.append(run)
             if any(isinstance(r.get(c), dict) for c in ("interpolatory", "extrapolatory")):
                 # The end-of-fit callback scores the weights the module holds when fit ends.
@@ -128,7 +136,8 @@ def collect(root: Path, weights: str = "best") -> tuple[list[dict], list[str]]:
         run = e.get("run") or next((r for r in runs if r["game"] == game and r["model"] == model and e["checkpoint"]
                                     and e["checkpoint"] in r["checkpoints"].values()), None)
         row = {"game": game, "model": model, "weights": e["weights"], "epoch": e.get("epoch"),
-               "checkpoint": e["checkpoint"], "eval_source": e["source"], "player": e["player"]}
+               "checkpoint": portable_path(e["checkpoint"], root) if e["checkpoint"] else None,
+               "eval_source": e["source"], "player": e["player"]}
         for c in ("interpolatory", "extrapolatory"):
             v = e["entry"].get(c)
             if isinstance(v, dict):

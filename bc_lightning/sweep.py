@@ -21,6 +21,8 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
+from bc_lightning.recorded_paths import read_results_json, write_record_json
+
 log = logging.getLogger(__name__)
 
 
@@ -74,7 +76,7 @@ def finished_point(out_dir: Path) -> dict | None:
     if not (out_dir / POINT_FILE).is_file() or not p.is_file():
         return None
     try:
-        res = json.loads(p.read_text())
+        res = read_results_json(p)
     except json.JSONDecodeError:
         return None
     return res if res.get("status", "ok") in ("ok", "failed") else None
@@ -96,9 +98,7 @@ def failed_point(out_dir: Path, game: str, model: str, reason: str, wall_time_s:
     res = {"game": game, "model": model, "status": "failed", "reason": reason, "metrics": {},
            "wall_time_s": round(wall_time_s, 1)}
     out_dir.mkdir(parents=True, exist_ok=True)
-    tmp = out_dir / "results.json.tmp"
-    tmp.write_text(json.dumps(res, indent=2))
-    tmp.replace(out_dir / "results.json")
+    write_record_json(out_dir / "results.json", res)
     log.warning("sweep point failed (recorded, the sweep goes on): %s", reason)
     return res
 

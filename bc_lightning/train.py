@@ -22,6 +22,7 @@ from bc_lightning import conf_dir
 from bc_lightning.config_checks import check_train, cli_errors, run_cli
 from bc_lightning.console import quiet_console, remove_empty_run_folder
 from bc_lightning.paper import join_label, protocol_deviations
+from bc_lightning.recorded_paths import read_results_json, write_record_json
 
 log = logging.getLogger(__name__)
 
@@ -70,7 +71,7 @@ def _complete_results(out_dir: Path, resume: str | None, callbacks: list) -> dic
     import torch
 
     try:
-        prev = json.loads(p.read_text())
+        prev = read_results_json(p)
     except json.JSONDecodeError:
         return None
     step = torch.load(resume, map_location="cpu", weights_only=True, mmap=True).get("global_step")
@@ -163,7 +164,7 @@ def train(cfg: DictConfig) -> dict:
         results = {"game": game, "model": model_name, "status": "skipped: no player",
                    "reason": str(cause)}
         out_dir.mkdir(parents=True, exist_ok=True)
-        (out_dir / "results.json").write_text(json.dumps(results, indent=2))
+        write_record_json(out_dir / "results.json", results)
         return results
     dm, data_info = build_datamodule(cfg, player)
     log.info("dataset: %s (%d train / %d val trajectories)", data_info["dataset_dir"], len(dm.train_idx), len(dm.val_idx))
@@ -171,7 +172,7 @@ def train(cfg: DictConfig) -> dict:
     if trainer is None:
         # Resuming a finished run must never replace its results with emptier ones.
         log.info("%s is complete for %s: nothing to resume", out_dir / "results.json", ckpt_path)
-        return json.loads((out_dir / "results.json").read_text())
+        return read_results_json(out_dir / "results.json")
     clock = next((c for c in callbacks if isinstance(c, ResumeState)), None)
 
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items() if v.numel() == 1}
@@ -219,7 +220,7 @@ def train(cfg: DictConfig) -> dict:
             trainer.logger.log_hyperparams(run_hparams(cfg, results), hparams_metrics(results))
             _log_eval_text(trainer, results)
         out_dir.mkdir(parents=True, exist_ok=True)
-        (out_dir / "results.json").write_text(json.dumps(results, indent=2))
+        write_record_json(out_dir / "results.json", results)
         log.info("wrote %s", out_dir / "results.json")
     return results
 

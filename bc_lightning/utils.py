@@ -13,3 +13,14 @@ def sha256_file(path: str | Path) -> str:
         for chunk in iter(lambda: f.read(1 << 22), b""):
             h.update(chunk)
     return h.hexdigest()
+
+
+def not_a_file(path: str | Path) -> str | None:
+    """None when ``path`` (``~`` expanded) is a file; else why not, for an error line:
+    ``"is a folder, not a file"`` or ``"no such file"``."""
+    p = Path(path).expanduser()
+    if p.is_file():
+        return None
+    if p.is_dir():
+        return "is a folder, not a file"
+    return "no such file"

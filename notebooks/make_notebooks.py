@@ -179,12 +179,13 @@ print("confusion at the full trajectory (rows: true player):"); print(np.round(c
 from bc_lightning.data.store import DatasetReader
 from bc_lightning.data.datamodule import StackDataset
 from bc_lightning.models import load_imitator
-pooled = res.get("pooled_vae")
-if pooled and Path(pooled["checkpoint"]).is_file():
-    vae = load_imitator(pooled["checkpoint"])
+from bc_lightning.recorded_paths import resolve_recorded_path
+pooled = res.get("pooled_vae")  # identify.json records its paths relative to its own folder
+if pooled and Path(resolve_recorded_path(pooled["checkpoint"], run)).is_file():
+    vae = load_imitator(resolve_recorded_path(pooled["checkpoint"], run))
     zs, who = [], []
     for k, p in enumerate(res["players"]):
-        reader = DatasetReader(p["dataset"], verify="none")
+        reader = DatasetReader(resolve_recorded_path(p["dataset"], run), verify="none")
         ds = StackDataset(reader, list(range(len(reader))))
         idx = np.sort(np.random.default_rng(k).permutation(len(ds))[:400])
         with torch.no_grad():

@@ -45,8 +45,10 @@ train() {  # game model
 
 # WHICH=last evaluates the end of training instead of the best-validation checkpoint.
 ckpt() {  # folder model
-  python -c 'import json, sys; print(json.load(open(sys.argv[1]))["checkpoints"][sys.argv[2]])' \
-    "$1/$2/results.json" "${WHICH:-best}"
+  # results.json records its checkpoints relative to its own folder.
+  python -c 'import json, sys; from bc_lightning.recorded_paths import resolve_recorded_path as r
+print(r(json.load(open(sys.argv[1]))["checkpoints"][sys.argv[2]], sys.argv[3]))' \
+    "$1/$2/results.json" "${WHICH:-best}" "$1/$2"
 }
 
 finish() {  # game: the joint evaluation, the clones at the controls, the report

@@ -91,6 +91,13 @@ CATALOGUE = [
     ("train", ["checkpoint_every_min=-1"], "checkpoint_every_min=-1"),
     ("train", ["model.alpha=inf"], "model.alpha=inf"),
     ("train", ["player.sha256=abcdef"], "64 hex digits"),
+    # A folder where a file belongs says so (not "no such file"); a checkpoint given as a player
+    # says what it is and where it goes, in one short line.
+    ("train", ["player=file", "player.path={dir}"], "is a folder, not a file"),
+    ("train", ["ckpt_path={dir}"], "is a folder, not a file"),
+    ("evaluate", ["checkpoints=[{dir}]"], "is a folder, not a file"),
+    ("synthesize", ["ckpt={dir}"], "is a folder, not a file"),
+    ("train", ["player=file", "player.path={ckpt}"], "is a PyTorch checkpoint"),
     ("player", ["steps=0"], "steps=0"),
     ("player", ["ppo.learning_rate=0"], "ppo.learning_rate=0"),
     ("player", ["precision=fp8"], "precision='fp8'"),
@@ -118,7 +125,7 @@ def _main(command: str):
                          ids=[f"{c}:{' '.join(o)}" for c, o, _ in CATALOGUE])
 def test_bad_input_is_one_line_exit_2(command, overrides, named, cnn_ckpt, a_file, tmp_path, capsys, monkeypatch):
     monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
-    overrides = [o.format(ckpt=cnn_ckpt, file=a_file) for o in overrides]
+    overrides = [o.format(ckpt=cnn_ckpt, file=a_file, dir=tmp_path) for o in overrides]
     extra = [] if command == "player" else [f"paths.output_dir={tmp_path}", f"paths.cache_dir={tmp_path / 'cache'}"]
     with initialize_config_dir(str(conf_dir()), version_base="1.3"):
         cfg = compose(_CONFIGS[command], overrides=[*extra, *overrides])
@@ -130,6 +137,7 @@ def test_bad_input_is_one_line_exit_2(command, overrides, named, cnn_ckpt, a_fil
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: "), err
     assert named in lines[0], (named, lines[0])
+    assert len(lines[0]) <= 400, f"one short line, not {len(lines[0])} characters"
     assert not (tmp_path / "cache").exists(), "nothing was generated before the check"
 
 

@@ -251,7 +251,8 @@ def _all_bytes(root: Path) -> dict[str, bytes]:
             if p.is_file() and p.name != ".lock"}
 
 
-@pytest.mark.parametrize("damage", ["corrupt_frames", "truncated_frames", "missing_labels"])
+@pytest.mark.parametrize("damage", ["corrupt_frames", "truncated_frames", "missing_labels", "corrupt_npy_header",
+                                    "manifest_gap"])
 def test_repair_advice_followed_literally_gives_the_same_bytes(tiny_dataset, breakout_player, tiny_protocol,
                                                                tmp_path, damage):
     import re
@@ -266,6 +267,14 @@ def test_repair_advice_followed_literally_gives_the_same_bytes(tiny_dataset, bre
         frames.write_bytes(bytes(data))
     elif damage == "truncated_frames":
         frames.write_bytes(frames.read_bytes()[:-100])
+    elif damage == "corrupt_npy_header":
+        frames.write_bytes(b"garbage!" + frames.read_bytes()[8:])
+    elif damage == "manifest_gap":  # a middle entry lost from the manifest's list
+        import json
+
+        m = json.loads((copy / "manifest.json").read_text())
+        del m["trajectories"][2]
+        (copy / "manifest.json").write_text(json.dumps(m))
     else:
         (copy / "trajectories" / "00004.labels.npy").unlink()
     with pytest.raises(DatasetError) as e:
@@ -274,7 +283,8 @@ def test_repair_advice_followed_literally_gives_the_same_bytes(tiny_dataset, bre
     assert advice, str(e.value)
     Path(advice.group(1)).unlink()  # exactly what the message says, nothing more
     _, info = ensure_dataset("Breakout", breakout_player, tiny_protocol, tmp_path, n_envs=6)
-    assert info["generated"]
+    # A lost manifest entry needs no play: the manifest is rebuilt from the trajectories' records.
+    assert info["generated"] == (damage != "manifest_gap")
     assert _all_bytes(copy) == want, "the regenerated dataset is byte-identical, manifest included"
 
 

@@ -225,7 +225,7 @@ def test_identify_cli_refuses_a_missing_player_file_in_one_line(tmp_path):
     r = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, timeout=300)
     assert r.returncode == 2, r.stderr[-2000:]
     err = [ln for ln in r.stderr.splitlines() if ln.startswith("error:")]
-    assert len(err) == 1 and "nope.zip does not exist" in err[0] and "Traceback" not in r.stderr
+    assert len(err) == 1 and "nope.zip: no such file" in err[0] and "Traceback" not in r.stderr
     assert not (tmp_path / "cache" / "datasets").exists(), "refused before any data was generated"
 
 

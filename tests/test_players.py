@@ -230,7 +230,7 @@ def test_wrong_observation_space_refused(tmp_path):
 
 
 def test_missing_and_corrupt_zip_name_the_file(tmp_path):
-    with pytest.raises(PlayerLoadError, match="nothere.zip does not exist"):
+    with pytest.raises(PlayerLoadError, match="nothere.zip: no such file"):
         load_file(str(tmp_path / "nothere.zip"), "Breakout")
     bad = tmp_path / "truncated.zip"
     bad.write_bytes((EMBEDDED_DIR / "Breakout.zip").read_bytes()[:100_000])

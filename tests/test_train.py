@@ -14,6 +14,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 
 from bc_lightning import conf_dir
+from bc_lightning.recorded_paths import read_results_json
 
 from .conftest import TINY_TRAJ
 
@@ -47,7 +48,10 @@ def test_quick_combined_end_to_end_with_tensorboard(tmp_path, cache):
 
     cfg = _cfg(tmp_path, cache, "model=combined")
     res = train(cfg)
-    saved = json.loads((tmp_path / "results.json").read_text())
+    raw = json.loads((tmp_path / "results.json").read_text())
+    # The file names no machine's folders: its checkpoints are relative to the run folder.
+    assert raw["checkpoints"] == {"best": f"checkpoints/{Path(res['checkpoints']['best']).name}", "last": "checkpoints/last.ckpt"}
+    saved = read_results_json(tmp_path / "results.json")
     for key in ("game", "model", "player", "dataset", "val_acc_final", "val_acc_best", "epochs_trained",
                 "wall_time_s", "checkpoints", "interpolatory", "extrapolatory"):
         assert key in saved, key
@@ -164,7 +168,7 @@ def test_killed_run_resumes_with_ckpt_path_last(tmp_path, cache):
     assert last.exists(), "the run wrote a checkpoint before it was killed"
     assert not (tmp_path / "results.json").exists()
     subprocess.run(cmd + ["ckpt_path=last"], check=True, capture_output=True)
-    res = json.loads((tmp_path / "results.json").read_text())
+    res = read_results_json(tmp_path / "results.json")
     assert res["epochs_trained"] == 3 and res["global_steps"] == 3 * 8
     # last.ckpt is the end of training (not the best epoch), overwritten in place by the resumed run.
     import torch
@@ -216,7 +220,7 @@ def test_ddp_two_cpu_ranks_train_disjoint_shards(tmp_path, cache):
     subprocess.run(cmd, check=True, capture_output=True, cwd=Path(__file__).resolve().parents[1], timeout=400)
     got = [json.loads((rec / f"rank{r}.json").read_text()) for r in (0, 1)]
     assert got[0]["pid"] != got[1]["pid"], "two processes"
-    reader = DatasetReader(json.loads((tmp_path / "results.json").read_text())["dataset"]["dir"], verify="none")
+    reader = DatasetReader(read_results_json(tmp_path / "results.json")["dataset"]["dir"], verify="none")
     dm = AtariDataModule(reader, base_trajectories=TINY_TRAJ)
     for r in (0, 1):
         dm.trainer = SimpleNamespace(world_size=2, global_rank=r)

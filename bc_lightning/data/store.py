@@ -119,7 +119,7 @@ def check_trajectory_files(root: Path, rec: dict, *, full: bool) -> None:
     try:
         offset, shape = _npy_data_offset(frames_p)
     except Exception as e:
-        raise DatasetError(f"{frames_p} is not a valid frames file: {e}") from e
+        raise DatasetError(f"{frames_p} is not a valid frames file ({e}). {fix}") from e
     want = offset + (rec["length"] + 3) * FRAME_BYTES
     if shape != (rec["length"] + 3, 84, 84) or frames_p.stat().st_size != want:
         raise DatasetError(
@@ -209,7 +209,9 @@ class DatasetReader:
         self.game: str = m["game"]
         self.records: list[dict] = m["trajectories"]
         if [r["index"] for r in self.records] != list(range(len(self.records))):
-            raise DatasetError(f"{manifest_p} does not list trajectories 0..{len(self.records) - 1} in order.")
+            raise DatasetError(f"{manifest_p} does not list trajectories 0..{len(self.records) - 1} in order. "
+                               f"Delete {manifest_p}, then rerun the same command: it is rebuilt from the "
+                               "trajectories' own records.")
         if trajectories is not None:
             if len(self.records) < trajectories:
                 raise DatasetError(f"{self.root} holds {len(self.records)} trajectories, {trajectories} were asked for.")

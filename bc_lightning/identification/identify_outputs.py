@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import csv
-import json
 from pathlib import Path
 
 import numpy as np
+
+from bc_lightning.recorded_paths import write_record_json
 
 
 def _figure(width: float, height: float):
@@ -127,5 +128,5 @@ def write_outputs(result: dict, out_dir: Path, names: list[str], game: str) -> N
         writer.add_scalar("identify/chance", result["chance"], 0)
     finally:
         writer.close()
-    (out_dir / "identify.json").write_text(json.dumps(result, indent=2))
+    write_record_json(out_dir / "identify.json", result)
     (out_dir / "identify.md").write_text(markdown(result, names))

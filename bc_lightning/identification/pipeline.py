@@ -16,6 +16,7 @@ from __future__ import annotations
 import copy
 import json
 import logging
+import os
 import shutil
 import time
 from dataclasses import replace
@@ -37,6 +38,7 @@ from bc_lightning.identification.likelihood import (
     unigram_logp,
 )
 from bc_lightning.identification.roster import RosterEntry, parse_roster
+from bc_lightning.recorded_paths import portable_path, read_results_json
 
 log = logging.getLogger(__name__)
 
@@ -74,7 +76,7 @@ def _train_or_reuse(ccfg: DictConfig, entry: RosterEntry, player) -> dict:
 
     res_p = Path(ccfg.paths.output_dir) / "results.json"
     if res_p.is_file():
-        res = json.loads(res_p.read_text())
+        res = read_results_json(res_p)
         best = (res.get("checkpoints") or {}).get("best")
         if res.get("player", {}).get("identity") == player.identity and res.get("seed") == ccfg.seed and best and Path(best).is_file():
             log.info("reusing the clone of %s from %s", entry.name, res_p.parent)
@@ -101,9 +103,18 @@ def _write_json(path: Path, obj) -> None:
     atomic_write_json(path, obj)
 
 
+def _portable_spec(spec: str) -> str:
+    """A roster spec as typed from the working directory: ``file:/abs/x.zip`` -> ``file:x.zip``
+    when below it (a committed identify.md names no machine's folders)."""
+    kind, sep, arg = spec.partition(":")
+    if kind == "file" and sep and os.path.isabs(arg):
+        return f"file:{portable_path(arg, Path.cwd())}"
+    return spec
+
+
 def player_card(entry: RosterEntry, player) -> dict:
     """What identifies a player in the results: spec, name, weights' identity, file and its card."""
-    card = {"name": entry.name, "spec": entry.spec, "player_name": player.name, "identity": player.identity,
+    card = {"name": entry.name, "spec": _portable_spec(entry.spec), "player_name": player.name, "identity": player.identity,
             "n_actions": int(player.n_actions)}
     path = getattr(player, "path", None)
     if path is not None:

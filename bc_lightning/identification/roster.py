@@ -5,7 +5,7 @@
 * ``embedded``: the game's embedded player; ``embedded:<variant>`` one of its variants;
 * ``hub``: the RL Zoo DQN from the Hugging Face Hub (cached);
 * ``random`` or ``random:<seed>``: uniformly random actions (:class:`StateRandomPlayer`);
-* ``file:<path>``: any SB3 zip;
+* ``file:<path>``: any SB3 zip or SB2 zoo ``.pkl``;
 * a mapping with ``_target_`` (a player config, as in ``conf/player/``) and optionally ``name``,
   or a mapping ``{spec: <one of the above>, name: <label>}``.
 
@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-FORMS = "embedded, embedded:<variant>, hub, random, random:<seed>, file:<path to an SB3 zip>, or {_target_: ..., name: ...}"
+FORMS = "embedded, embedded:<variant>, hub, random, random:<seed>, file:<path to an SB3 zip or SB2 zoo .pkl>, or {_target_: ..., name: ...}"
 
 
 class RosterError(ValueError):

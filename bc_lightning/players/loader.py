@@ -19,7 +19,7 @@ from torch import nn
 
 from bc_lightning.games import check_game, n_actions
 from bc_lightning.players.player_interface import PlayerLoadError, check_player_fits
-from bc_lightning.utils import sha256_file
+from bc_lightning.utils import not_a_file, sha256_file
 
 log = logging.getLogger(__name__)
 
@@ -111,8 +111,8 @@ def load_policy(path: str | Path, *, trust_pickle: bool = False, sha256: str | N
       dueling DQN rebuilt in torch.
     """
     path = Path(path).expanduser()
-    if not path.is_file():
-        raise PlayerLoadError(f"Player file {path} does not exist. Give player.path=<an SB3 .zip or SB2 zoo .pkl>.")
+    if why := not_a_file(path):
+        raise PlayerLoadError(f"Player file {path}: {why}. Give player.path=<an SB3 .zip or SB2 zoo .pkl>.")
     digest = check_sha256(path, sha256)
     if zipfile.is_zipfile(path):
         if trust_pickle:

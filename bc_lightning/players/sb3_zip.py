@@ -102,6 +102,17 @@ def load_weights(blob: bytes, what: str, path: Path) -> dict:
         raise PlayerLoadError(f"Player file {path}: {what} is corrupt ({type(e).__name__}: {e}).") from None
 
 
+def _not_a_player_zip(path: Path, names: list[str]) -> str:
+    """Why a zip is no SB3 model, in one short line: what it is instead, and what to pass."""
+    if any(n.endswith("/data.pkl") for n in names):  # torch.save's zip layout: <name>/data.pkl, <name>/data/0...
+        return (f"Player file {path} is a PyTorch checkpoint (an imitator's .ckpt?), not a player. Give "
+                "player.path=<an SB3 agent .zip or SB2 zoo .pkl>; an imitator checkpoint goes to ckpt=... or "
+                "checkpoints=[...].")
+    shown = ", ".join(names[:5]) + (f" and {len(names) - 5} more" if len(names) > 5 else "")
+    return (f"Player file {path} is not an SB3 model zip: it lacks 'data' or 'policy.pth' (it holds {shown}). "
+            "Give player.path=<an SB3 agent .zip or SB2 zoo .pkl>.")
+
+
 def read_sb3_zip(path: str | Path) -> SB3Zip:
     """Open ``path`` and return its plain content; raises PlayerLoadError naming the file."""
     path = Path(path)
@@ -112,9 +123,7 @@ def read_sb3_zip(path: str | Path) -> SB3Zip:
             if bad is not None:
                 raise PlayerLoadError(f"Player file {path} is corrupt: member {bad} fails its CRC check.")
             if "data" not in names or "policy.pth" not in names:
-                raise PlayerLoadError(
-                    f"Player file {path} is not an SB3 model zip: it lacks 'data' or 'policy.pth' (has {names})."
-                )
+                raise PlayerLoadError(_not_a_player_zip(path, names))
             raw_data = zf.read("data")
             policy = zf.read("policy.pth")
             version = zf.read("_stable_baselines3_version").decode(errors="replace").strip() \
