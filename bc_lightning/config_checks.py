@@ -45,10 +45,11 @@ def _get(cfg: DictConfig, key: str) -> Any:
     """The value at dotted ``key``; ConfigError when it is absent or still ``???``."""
     parent, _, leaf = key.rpartition(".")
     node = OmegaConf.select(cfg, parent, default=None) if parent else cfg
+    # ``in`` is False for a mandatory ``???`` value, so that is asked first.
+    if isinstance(node, DictConfig) and OmegaConf.is_missing(node, leaf):
+        raise ConfigError(f"{key} is required: pass {key}=<value> on the command line.")
     if not isinstance(node, DictConfig) or leaf not in node:
         raise ConfigError(f"{key} is missing from the config; restore it (see conf/ for its default).")
-    if OmegaConf.is_missing(node, leaf):
-        raise ConfigError(f"{key} is required: pass {key}=<value> on the command line.")
     return node[leaf]
 
 

@@ -10,8 +10,8 @@ seed only, so the split changes nothing in the results.
 Why processes and not threads: the emulator step, the preprocessing and the frame copies hold
 the GIL for most of their time, and threads measured no faster than one process.
 
-Why ``python -m bc_lightning.envs_workers`` and not ``multiprocessing``: its spawn and
-forkserver modes re-run the caller's ``__main__`` in every worker, which breaks any user script
+Why a plain ``python -m bc_lightning.envs_worker_boot`` (which runs :func:`run_worker`) and not
+``multiprocessing``: its spawn and forkserver modes re-run the caller's ``__main__`` in every worker, which breaks any user script
 without an ``if __name__ == "__main__"`` guard, and fork is unsafe once torch's OpenMP pool or
 OpenCV's threads exist. A plain subprocess with a socket and an anonymous shared buffer has neither
 problem.
@@ -30,7 +30,9 @@ import subprocess
 import sys
 import tempfile
 import traceback
+from collections.abc import Callable
 from multiprocessing.connection import Connection
+
 import numpy as np
 
 from bc_lightning.env_rules import PAPER_RULES, EnvRules
@@ -75,17 +77,21 @@ def _send_quietly(conn: Connection, msg: tuple) -> bool:
         return False
 
 
-def _worker(conn: Connection, buffer_fd: int) -> None:
+def run_worker(sock_fd: int, buffer_fd: int, on_ready: Callable[[], None] = lambda: None) -> None:
     """Worker main loop: receive the set-up, then play slots [lo, hi) until told to close.
 
-    A parent that dies (SIGKILL, Ctrl-C) shows up here as a closed socket: the worker then exits
-    at once and silently, so an orphan never prints into the user's log.
+    ``on_ready`` runs once the emulators are set up (``envs_worker_boot`` disarms its start-up
+    death signal there). From then on a parent that dies (SIGKILL, Ctrl-C) shows up here as a
+    closed socket: the worker then exits at once and silently, so an orphan never prints into the
+    user's log.
     """
+    conn = Connection(sock_fd)
     env = None
     try:
         n_total, lo, hi, game, kw = conn.recv()
         full = _map(buffer_fd, (n_total, STACK, *FRAME_SHAPE))
         env = AtariVecEnv(game, hi - lo, EnvRules(**kw), obs_out=full[lo:hi])
+        on_ready()
         if not _send_quietly(conn, ("ok", None)):
             return
         while True:
@@ -142,7 +148,8 @@ class ParallelAtariVecEnv:
             for lo, hi in self._blocks:
                 ours, theirs = socket.socketpair()
                 proc = subprocess.Popen(
-                    [sys.executable, "-m", "bc_lightning.envs_workers", str(theirs.fileno()), str(buffer_fd)],
+                    [sys.executable, "-m", "bc_lightning.envs_worker_boot", str(theirs.fileno()), str(buffer_fd),
+                     str(os.getpid())],
                     pass_fds=[theirs.fileno(), buffer_fd], env=env, stdin=subprocess.DEVNULL,
                     # Its own process group: Ctrl-C reaches only the parent, which closes the workers.
                     process_group=0,
@@ -234,10 +241,3 @@ class ParallelAtariVecEnv:
             self.close()
 
 
-if __name__ == "__main__":
-    import cv2
-
-    # An 84x84 resize is far too small to split; OpenCV's own threads would only make the two
-    # workers fight over the cores.
-    cv2.setNumThreads(1)
-    _worker(Connection(int(sys.argv[1])), int(sys.argv[2]))

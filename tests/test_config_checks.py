@@ -85,7 +85,7 @@ CATALOGUE = [
     ("evaluate", ["checkpoints=[{ckpt}]", "conditions=[sideways]"], "sideways"),
     ("evaluate", ["checkpoints=[{ckpt}]", "eval.extrapolatory.sticky_p=1.5"], "1.5"),
     ("evaluate", ["checkpoints=[{ckpt}]", "eval.extrapolatory.seed=0"], "eval.extrapolatory.seed=0"),
-    ("synthesize", [], "ckpt"),
+    ("synthesize", [], "ckpt is required: pass ckpt=<value>"),
     ("synthesize", ["ckpt={ckpt}", "prior=uniform"], "uniform"),
     ("train", ["checkpoint_every_min=0"], "checkpoint_every_min=0"),
     ("train", ["checkpoint_every_min=-1"], "checkpoint_every_min=-1"),

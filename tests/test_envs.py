@@ -281,9 +281,13 @@ def test_a_kill_during_worker_start_up_leaves_nothing_behind():
     time.sleep(0.3)  # the workers are importing the emulator: start-up is under way
     p.send_signal(signal.SIGKILL)
     p.wait()
+    killed = time.monotonic()
     # The orphaned workers still hold the pipes: this returns once they have exited.
     out, err = p.communicate(timeout=120)
+    lingered = time.monotonic() - killed
     assert "started" not in out, "the kill came after start-up: the test proves nothing"
+    # They die with their parent (the kernel's parent-death signal), not once their imports finish.
+    assert lingered < 1.0, f"the orphaned workers lingered {lingered:.1f} s"
     assert set(glob.glob("/dev/shm/bc_lightning_obs_*")) - before == set()
     assert "Traceback" not in err and "BrokenPipeError" not in err, err
 
