@@ -476,7 +476,37 @@ def check_player_training(cfg: DictConfig) -> None:
 _DISK_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EACCES, errno.EPERM, errno.EROFS}
 
 
-def expected_message(exc: BaseException) -> str | None:
+def _path_setting(filename: str, cfg: DictConfig | None) -> str:
+    """`` (from <key>=<value>)`` for the config setting whose path holds ``filename``, else ``""``.
+
+    The longest matching path wins (``hydra.run.dir`` over ``paths.cache_dir`` for a run's file)."""
+    if cfg is None:
+        return ""
+    try:
+        flat = OmegaConf.to_container(cfg, resolve=True, throw_on_missing=False)
+    except Exception:  # noqa: BLE001 - an unresolvable config gives no hint, never a second error
+        return ""
+    target = os.path.abspath(os.path.expanduser(filename))
+    best = ("", "")
+
+    def walk(node: Any, key: str) -> None:
+        nonlocal best
+        if isinstance(node, dict):
+            for k, v in node.items():
+                walk(v, f"{key}.{k}" if key else str(k))
+        elif isinstance(node, str) and node and ("/" in node or node.startswith("~")):
+            root = os.path.abspath(os.path.expanduser(node))
+            if (target == root or target.startswith(root.rstrip(os.sep) + os.sep)) and len(root) > len(best[1]):
+                best = (key, root)
+
+    walk(flat, "")
+    if not best[0]:
+        return ""
+    key = "hydra.run.dir" if best[0] == "paths.output_dir" else best[0]
+    return f" (from {key}={OmegaConf.select(cfg, best[0])})"
+
+
+def expected_message(exc: BaseException, cfg: DictConfig | None = None) -> str | None:
     """The one-line message of an error the project expects, or None for a bug (keep its traceback).
 
     Expected: the project's own error classes; ValueError, TypeError, RuntimeError and
@@ -493,9 +523,12 @@ def expected_message(exc: BaseException) -> str | None:
         if isinstance(e, ours) or (type(e).__module__ or "").startswith("bc_lightning"):
             return str(e)
         if isinstance(e, OSError) and e.errno in _DISK_ERRNOS:
-            what = f"{e.filename}: " if e.filename else ""
+            what = f"{e.filename}{_path_setting(str(e.filename), cfg)}: " if e.filename else ""
             return (f"cannot write {what}{e.strerror}. Free some disk space, or point data.cache_root / "
                     "hydra.run.dir at a writable folder with room.")
+        if isinstance(e, OSError) and e.filename:  # a missing, uncreatable or unusable path
+            return (f"{e.filename}{_path_setting(str(e.filename), cfg)}: {e.strerror}. Give that setting a path "
+                    "that exists (a file) or can be created (a folder).")
         if isinstance(e, (ValueError, TypeError, RuntimeError, FileNotFoundError)) and _raised_by_us(e):
             return str(e)
         e = e.__cause__ or (e.__context__ if not e.__suppress_context__ else None)
@@ -521,8 +554,10 @@ def _report(msg: str) -> None:
 
 
 @contextmanager
-def cli_errors() -> Iterator[None]:
+def cli_errors(cfg: DictConfig | None = None) -> Iterator[None]:
     """Around a command's body: expected errors -> one line on stderr and exit 2; Ctrl-C -> exit 130.
+
+    Given the command's ``cfg``, a path error names the setting that gave the path.
 
     With ``HYDRA_FULL_ERROR=1`` every error propagates with its traceback. Unexpected errors
     (bugs) always do.
@@ -535,21 +570,27 @@ def cli_errors() -> Iterator[None]:
     except Exception as e:
         if os.environ.get("HYDRA_FULL_ERROR") == "1":
             raise
-        msg = expected_message(e)
+        msg = expected_message(e, cfg)
         if msg is None:
             raise
         _report(msg)
         raise SystemExit(USER_ERROR_EXIT) from None
 
 
-def run_cli(main) -> None:
+def run_cli(main, config_name: str | None = None) -> None:
     """The ``if __name__ == "__main__"`` body: Ctrl-C while Hydra is still starting also exits quietly.
 
     It first tunes the process's allocator for training steps (:mod:`bc_lightning.malloc_tuning`).
+    Given the command's ``config_name``, it first composes that config from the command line
+    (:func:`bc_lightning.cli_preflight.preflight`), so that Hydra's own errors are one line too.
     """
+    from bc_lightning.cli_preflight import preflight
     from bc_lightning.malloc_tuning import tune_malloc
 
     tune_malloc()
+    if config_name is not None:
+        with cli_errors():
+            preflight(config_name, sys.argv[1:], Path(sys.argv[0]).stem)
     try:
         main()
     except KeyboardInterrupt:

@@ -61,3 +61,19 @@ def remove_empty_run_folder(path: str | Path) -> bool:
         return False
     shutil.rmtree(p, ignore_errors=True)
     return True
+
+
+def rerun_command(command: str, out_dir: Path, *, drop: tuple[str, ...] = (), add: tuple[str, ...] = ()) -> str:
+    """The command line that goes on with this run: ``python -m bc_lightning.<command>``, its own
+    overrides but ``drop`` (and ``hydra.run.dir``), then ``add`` and its run folder."""
+    import shlex
+
+    from hydra.core.hydra_config import HydraConfig
+
+    try:
+        overrides = list(HydraConfig.get().overrides.task)
+    except ValueError:  # called without Hydra's app (tests, notebooks)
+        overrides = []
+    keep = [o for o in overrides if o.split("=", 1)[0].lstrip("+~") not in (*drop, "hydra.run.dir")]
+    return " ".join([f"python -m bc_lightning.{command}", *map(shlex.quote, keep), *add,
+                     shlex.quote(f"hydra.run.dir={out_dir}")])

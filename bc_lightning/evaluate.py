@@ -8,16 +8,18 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 from pathlib import Path
 
 import hydra
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from bc_lightning import conf_dir
 from bc_lightning.config_checks import check_evaluate, cli_errors, run_cli
-from bc_lightning.console import quiet_console
+from bc_lightning.console import quiet_console, rerun_command
 from bc_lightning.paper import join_label, protocol_deviations
 from bc_lightning.recorded_paths import write_record_json
+from bc_lightning.utils import sha256_file
 
 log = logging.getLogger(__name__)
 
@@ -35,6 +37,51 @@ def training_seeds(cfg: DictConfig, player) -> set[int]:
         log.info("dataset (its episode seeds are kept out of the evaluation): %s", manifest.parent)
         seeds |= {r["seed"] for r in json.loads(manifest.read_text())["trajectories"]}
     return seeds
+
+
+def _kept_path(out_dir: Path, cname: str) -> Path:
+    return out_dir / "conditions" / f"{cname}.json"
+
+
+def _condition_key(cfg: DictConfig, cname: str, paths: dict[str, str], player) -> dict:
+    """What a condition's results depend on (never n_envs or workers, which change no result): a
+    kept file is reused only when all of it matches."""
+    return {"checkpoints": {n: sha256_file(p) for n, p in paths.items()}, "player": player.identity,
+            "condition": OmegaConf.to_container(cfg.eval[cname], resolve=True),
+            "driver": str(cfg.eval.get("driver", "player")), "full_games": int(cfg.eval.get("full_games", 10))}
+
+
+def _keep_condition(out_dir: Path, cname: str, key: dict, res: dict) -> None:
+    """Write one finished condition's results (per episode included) whole, as soon as it completes."""
+    from bc_lightning.data.store import atomic_write_json
+
+    path = _kept_path(out_dir, cname)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(path, json.loads(json.dumps({"key": key, "results": res}, default=_plain)))
+
+
+def _plain(x):
+    """numpy scalars and arrays as JSON."""
+    return x.tolist() if hasattr(x, "tolist") else str(x)
+
+
+def _kept_condition(out_dir: Path, cname: str, key: dict) -> dict | None:
+    """The results an earlier, interrupted run of the same command kept for ``cname``, else None."""
+    path = _kept_path(out_dir, cname)
+    try:
+        kept = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    return kept["results"] if kept.get("key") == json.loads(json.dumps(key, default=_plain)) else None
+
+
+def _say_what_was_kept(out_dir: Path, done: list[str], left: list[str]) -> None:
+    """On Ctrl-C: what is kept, and the command that completes the rest."""
+    if done:
+        log.warning("interrupted: kept %s in %s; the same command completes %s: %s", ", ".join(done),
+                    out_dir / "conditions", ", ".join(left), rerun_command("evaluate", out_dir))
+    else:
+        log.warning("interrupted before any condition finished: nothing kept")
 
 
 def evaluate_checkpoints(cfg: DictConfig) -> dict:
@@ -56,7 +103,7 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
     game = check_game(cfg.game.name)
     log.info("run folder: %s", cfg.paths.output_dir)
     imitators, paths, prov = {}, {}, {}
-    for p in cfg.checkpoints:  # every checkpoint is checked before the first episode is played
+    for p in [os.path.abspath(os.path.expanduser(str(c))) for c in cfg.checkpoints]:  # all checked before play
         m = load_imitator(p, game=game, n_actions=n_actions(game))
         name = str(m.hparams.get("model_name"))
         k = 2
@@ -73,10 +120,22 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
     for cond in conds.values():  # every condition before the first episode, with the data's own seeds
         check_seeds(cond, seeds, force=cfg.force)
     per: dict[str, dict] = {n: {} for n in imitators}
+    done: list[str] = []
     for cname, cond in conds.items():
-        res = evaluate(player, imitators, game, cond, n_envs=cfg.n_envs, workers=cfg.workers,
-                       training_seeds=seeds, force=cfg.force, driver=cfg.eval.get("driver", "player"),
-                       full_games=int(cfg.eval.get("full_games", 10)))
+        key = _condition_key(cfg, cname, paths, player)
+        res = _kept_condition(out_dir, cname, key)
+        if res is None:
+            try:
+                res = evaluate(player, imitators, game, cond, n_envs=cfg.n_envs, workers=cfg.workers,
+                               training_seeds=seeds, force=cfg.force, driver=cfg.eval.get("driver", "player"),
+                               full_games=int(cfg.eval.get("full_games", 10)))
+            except KeyboardInterrupt:
+                _say_what_was_kept(out_dir, done, [c for c in conds if c not in done])
+                raise
+            _keep_condition(out_dir, cname, key, res)
+        else:
+            log.info("%s: kept from an earlier run of this command (%s)", cname, _kept_path(out_dir, cname))
+        done.append(cname)
         for n, r in res.items():
             per[n][cname] = {**r, "weights": prov[n]["weights"]}
             confusion_figure(r["confusion"], labels, f"{n} {cname}").savefig(out_dir / f"confusion_{n}_{cname}.png")
@@ -122,11 +181,11 @@ def format_table(results: dict) -> str:
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="evaluate")
 def main(cfg: DictConfig) -> None:
     quiet_console()
-    with cli_errors():
+    with cli_errors(cfg):
         results = evaluate_checkpoints(cfg)
     print(format_table(results))
     print(f"results: {Path(cfg.paths.output_dir) / 'results.json'}")
 
 
 if __name__ == "__main__":
-    run_cli(main)
+    run_cli(main, "evaluate")

@@ -57,11 +57,11 @@ def format_summary(info: dict) -> str:
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="generate")
 def main(cfg: DictConfig) -> None:
     quiet_console()
-    with cli_errors():
+    with cli_errors(cfg):
         info = generate(cfg)
     print(format_summary(info))
     log.debug(json.dumps(info))
 
 
 if __name__ == "__main__":
-    run_cli(main)
+    run_cli(main, "generate")

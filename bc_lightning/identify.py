@@ -9,14 +9,12 @@ the number of steps observed), and measures cross-imitation; see
 from __future__ import annotations
 
 import logging
-import os
-import sys
 
 import hydra
 from omegaconf import DictConfig
 
 from bc_lightning import conf_dir
-from bc_lightning.config_checks import run_cli
+from bc_lightning.config_checks import cli_errors, run_cli
 
 log = logging.getLogger(__name__)
 
@@ -29,18 +27,8 @@ def identify(cfg: DictConfig) -> dict:
 
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="identify")
 def main(cfg: DictConfig) -> None:
-    from bc_lightning.evaluation.algorithm1 import SeedOverlapError
-    from bc_lightning.identification.roster import RosterError
-    from bc_lightning.players import PlayerLoadError
-
-    try:
+    with cli_errors(cfg):  # a bad roster, player, seed or clone config: one line, exit 2, before any training
         res = identify(cfg)
-    except Exception as e:  # noqa: BLE001 - expected user errors get one line and exit 2
-        cause = e if isinstance(e, (RosterError, PlayerLoadError, SeedOverlapError)) else e.__cause__
-        if not isinstance(cause, (RosterError, PlayerLoadError, SeedOverlapError)) or os.environ.get("HYDRA_FULL_ERROR") == "1":
-            raise
-        print(f"error: {cause}", file=sys.stderr)
-        sys.exit(2)
     acc = res["accuracy"]
     print(f"{res['game']}, K = {res['K']} ({', '.join(p['name'] for p in res['players'])}), "
           f"{res['heldout']['trajectories']} held-out trajectories; chance {100 * res['chance']:.1f}%")
@@ -49,4 +37,4 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
-    run_cli(main)
+    run_cli(main, "identify")

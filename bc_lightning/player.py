@@ -20,7 +20,7 @@ def main(cfg: DictConfig) -> dict:
     quiet_console()
     from bc_lightning.players.ppo_training import train_player
 
-    with cli_errors():
+    with cli_errors(cfg):
         check_player_training(cfg)
         card = train_player(cfg)
     print(json.dumps({k: v for k, v in card.items() if k != "scores"}, indent=2))
@@ -28,4 +28,4 @@ def main(cfg: DictConfig) -> dict:
 
 
 if __name__ == "__main__":
-    run_cli(main)
+    run_cli(main, "train_player")

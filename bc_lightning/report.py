@@ -2,8 +2,11 @@
 
 Reads every ``results.json`` below the folder (training runs and evaluate runs), and writes
 ``table3.md`` and ``table3.csv`` there: game x model, interpolatory and extrapolatory accuracy
-(mean ± 2SE) of the best-validation checkpoint (``--weights final``: the end of training), our
-stacked-frame counts, the paper's numbers beside ours, and the files each row came from.
+(mean ± 2SE) of the best-validation checkpoint where one was evaluated, else of the end of
+training (what ``train``'s own evaluation scores; ``--weights best|final`` asks for one of them
+only, and the weights column says which each row is), our stacked-frame counts, the paper's
+numbers beside ours, and the files each row came from. In a multirun folder a (game, model) row
+is the sweep's winner by the metric it optimized.
 """
 
 from __future__ import annotations
@@ -36,6 +39,25 @@ log = logging.getLogger(__name__)
 
 #: Preference among the weights an evaluation scored, best first (``--weights any``).
 WEIGHTS = ("best", "final", "unknown")
+
+
+def _scored_run(e: dict, runs: list[dict]) -> dict | None:
+    """The training run an evaluation scored: its own (end-of-fit), else the one whose checkpoint it names."""
+    return e.get("run") or next((r for r in runs if r["game"] == e["game"] and r["model"] == e["model"]
+                                 and e["checkpoint"] and e["checkpoint"] in r["checkpoints"].values()), None)
+
+
+def _optimized_rank(e: dict, runs: list[dict]) -> tuple[int, float]:
+    """Sort key of a sweep's points: the best value of the metric the sweep optimized first.
+
+    A multirun's points record ``optimized`` (metric, mode, value) in their results.json; a row
+    of a multirun folder is then its winner, not job 0. Without it, no preference."""
+    run = _scored_run(e, runs)
+    opt = (run or {}).get("results", {}).get("optimized") or {}
+    v = opt.get("value")
+    if not isinstance(v, (int, float)) or v != v:
+        return (1, 0.0)
+    return (0, -float(v) if opt.get("mode", "max") == "max" else float(v))
 
 
 def _recorded(value: str | None, results_file: Path) -> str | None:
@@ -128,13 +150,12 @@ def collect(root: Path, weights: str = "best") -> tuple[list[dict], list[str]]:
             warns.append(f"{game} {model}: only imitator-driven evaluations ({clones[0]['source']}); no Algorithm-1 row")
             continue
         cands.sort(key=lambda e: (WEIGHTS.index(e["weights"]) if e["weights"] in WEIGHTS else 9,
-                                  bool(e["label"]), -_episodes(e), e["source"]))
+                                  _optimized_rank(e, runs), bool(e["label"]), -_episodes(e), e["source"]))
         e = cands[0]
         for other in cands[1:]:
             warns.append(f"skipped {other['source']} for {game} {model}: {e['source']} was chosen "
                          f"({e['weights']} weights, {_episodes(e)} episodes{', labelled' if e['label'] else ''})")
-        run = e.get("run") or next((r for r in runs if r["game"] == game and r["model"] == model and e["checkpoint"]
-                                    and e["checkpoint"] in r["checkpoints"].values()), None)
+        run = _scored_run(e, runs)
         row = {"game": game, "model": model, "weights": e["weights"], "epoch": e.get("epoch"),
                "checkpoint": portable_path(e["checkpoint"], root) if e["checkpoint"] else None,
                "eval_source": e["source"], "player": e["player"]}
@@ -556,12 +577,13 @@ def refresh_pages(root: Path, pages: list[Path], weights: str = "best") -> Path:
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m bc_lightning.report", description=__doc__.splitlines()[0])
     ap.add_argument("folder", type=Path, help="a run folder or a multirun folder")
     ap.add_argument("--fig3", action="store_true", help="plot Fig. 3 (accuracy vs training trajectories) instead")
-    ap.add_argument("--weights", choices=["best", "final", "any"], default="best",
-                    help="which evaluations make the rows: of the best-validation checkpoint (default), of the "
-                         "end of training, or the best available")
+    ap.add_argument("--weights", choices=["best", "final", "any"], default="any",
+                    help="which evaluations make the rows: of the best-validation checkpoint where a run has one, "
+                         "else of the end of training (any, the default: train's own evaluation scores the final "
+                         "weights); only best, or only final. The table's weights column says which each row is")
     ap.add_argument("--into", type=Path, action="append", default=[],
                     help="instead of table3.md, refresh the generated blocks of this hand-written page (its "
                          "'<!-- begin report:NAME -->' ... '<!-- end report:NAME -->' markers, NAME in "
@@ -580,8 +602,9 @@ def main(argv: list[str] | None = None) -> None:
             cs = refresh_pages(args.folder, args.into, args.weights)
             print(f"refreshed the generated blocks of {', '.join(map(str, args.into))}, and wrote {cs}")
             return
-        md, _ = write_report(args.folder, args.weights)
+        md, cs = write_report(args.folder, args.weights)
     print(md.read_text())
+    print(f"wrote {md} and {cs}")
 
 
 if __name__ == "__main__":

@@ -221,7 +221,7 @@ def synthesize(cfg: DictConfig) -> dict:
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="synthesize")
 def main(cfg: DictConfig) -> None:
     quiet_console()
-    with cli_errors():
+    with cli_errors(cfg):
         s = synthesize(cfg)
     print(json.dumps({k: s[k] for k in ("game", "prior", "samples", "encoded")}, indent=1))
     for g, v in s["groups"].items():
@@ -229,4 +229,4 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
-    run_cli(main)
+    run_cli(main, "synthesize")

@@ -20,7 +20,7 @@ from omegaconf import DictConfig
 
 from bc_lightning import conf_dir
 from bc_lightning.config_checks import check_train, cli_errors, run_cli
-from bc_lightning.console import quiet_console, remove_empty_run_folder
+from bc_lightning.console import quiet_console, remove_empty_run_folder, rerun_command
 from bc_lightning.paper import join_label, protocol_deviations
 from bc_lightning.recorded_paths import read_results_json, write_record_json
 
@@ -47,15 +47,7 @@ def _resolve_ckpt(ckpt_path: str | None, out_dir: Path) -> str | None:
 
 def resume_command(out_dir: Path) -> str:
     """The command line that resumes this run: its own overrides plus ckpt_path=last and its folder."""
-    from hydra.core.hydra_config import HydraConfig
-
-    try:
-        overrides = list(HydraConfig.get().overrides.task)
-    except ValueError:  # train(cfg) called without Hydra's app (tests, notebooks)
-        overrides = []
-    keep = [o for o in overrides if not o.split("=", 1)[0].lstrip("+~") in ("ckpt_path", "hydra.run.dir")]
-    return " ".join(["python -m bc_lightning.train", *map(shlex.quote, keep), "ckpt_path=last",
-                     shlex.quote(f"hydra.run.dir={out_dir}")])
+    return rerun_command("train", out_dir, drop=("ckpt_path",), add=("ckpt_path=last",))
 
 
 def _complete_results(out_dir: Path, resume: str | None, callbacks: list) -> dict | None:
@@ -209,6 +201,9 @@ def train(cfg: DictConfig) -> dict:
         "metrics": metrics,
     }
     optimized = cfg.get("optimized_metric")
+    if optimized:  # a multirun's report picks its winner by this (report._optimized_rank)
+        results["optimized"] = {"metric": str(optimized), "mode": str(cfg.get("optimized_mode") or "max"),
+                                "value": metrics.get(optimized)}
     if optimized and optimized in metrics and not math.isfinite(metrics[optimized]):
         # A sweep's summary lists such a point as failed, with this reason, and never as its winner.
         results.update(status="failed", reason=f"non-finite {optimized} ({metrics[optimized]})")
@@ -334,7 +329,7 @@ def main(cfg: DictConfig) -> float | None:
     from bc_lightning.sweep import in_multirun
 
     try:
-        with cli_errors():
+        with cli_errors(cfg):
             try:
                 results = train_point(cfg) if in_multirun() else train(cfg)
             except TrainingInterrupted as e:  # not an error: it saved a checkpoint and said how to resume
@@ -350,4 +345,4 @@ def main(cfg: DictConfig) -> float | None:
 
 
 if __name__ == "__main__":
-    run_cli(main)
+    run_cli(main, "train")

@@ -98,6 +98,11 @@ CATALOGUE = [
     ("evaluate", ["checkpoints=[{dir}]"], "is a folder, not a file"),
     ("synthesize", ["ckpt={dir}"], "is a folder, not a file"),
     ("train", ["player=file", "player.path={ckpt}"], "is a PyTorch checkpoint"),
+    # A path the system refuses names the setting it came from.
+    ("generate", ["paths.cache_dir=/proc/no-such-cache"], "(from paths.cache_dir=/proc/no-such-cache)"),
+    # identify checks every clone's training config before the first clone trains.
+    ("identify", ["data.protocol.trajectories=6"], "trajectories"),
+    ("identify", ["players=[random,embedded]", "model.lr=-1"], "model.lr=-1"),
     ("player", ["steps=0"], "steps=0"),
     ("player", ["ppo.learning_rate=0"], "ppo.learning_rate=0"),
     ("player", ["precision=fp8"], "precision='fp8'"),
@@ -112,7 +117,7 @@ CATALOGUE = [
     *([("player", ["device=cuda"], "device=cuda")] if not torch.cuda.is_available() else []),
 ]
 _CONFIGS = {"train": "train", "generate": "generate", "evaluate": "evaluate", "synthesize": "synthesize",
-            "player": "train_player"}
+            "player": "train_player", "identify": "identify"}
 
 
 def _main(command: str):
@@ -162,8 +167,8 @@ def test_every_entry_point_exits_2_without_traceback(tmp_path):
         "synthesize": (["-m", "bc_lightning.synthesize", *run], "ckpt", 2),
         "player": (["-m", "bc_lightning.player", "hydra.run.dir=" + str(tmp_path / "p"), "steps=0"], "steps=0", 2),
         "report": (["-m", "bc_lightning.report", str(tmp_path / "nowhere")], "nowhere", 2),
-        # Hydra's own refusal of an unknown key: not ours to word, but it must not be a traceback either.
-        "hydra_key": (["-m", "bc_lightning.train", *run, "data.batchsize=3"], "batchsize", 1),
+        # Hydra's own refusal of an unknown key, worded as ours (cli_preflight), with the close name.
+        "hydra_key": (["-m", "bc_lightning.train", *run, "data.batchsize=3"], "did you mean data.batch_size?", 2),
     }
     procs = {k: subprocess.Popen([sys.executable, *a], cwd=tmp_path, env=env, stdout=subprocess.PIPE,
                                  stderr=subprocess.PIPE, text=True) for k, (a, _, _) in cases.items()}
@@ -240,3 +245,39 @@ def test_resuming_a_run_folder_of_another_model_is_refused(cnn_ckpt, tmp_path, c
         main(cfg)
     err = capsys.readouterr().err
     assert e.value.code == 2 and "ckpt_path=last" in err and "cnn checkpoint" in err and "model=cnn" in err
+
+
+def _write_a_file(tmp_path) -> str:
+    f = tmp_path / "a_file"
+    f.write_text("x")
+    return str(f)
+
+
+# Errors that Hydra itself raises, before any task function runs: only a real command line shows them.
+HYDRA_CATALOGUE = [
+    ("train", ["game=breakout"], "did you mean Breakout?"),
+    ("train", ["model=combo"], "did you mean combined?"),
+    ("generate", ["data.protocol.stickyp=0.1"], "did you mean data.protocol.sticky_p?"),
+    ("evaluate", ["model.lr=1,2"], "--multirun"),
+    ("train", ["model.lr=[1"], "cannot read the override"),
+    ("train", ["hydra.run.dir={file}"], "is a file, not a folder"),
+    ("generate", ["hydra.run.dir={file}/sub"], "cannot be created"),
+]
+
+
+@pytest.mark.parametrize(("command", "overrides", "named"), HYDRA_CATALOGUE,
+                         ids=[f"{c}:{' '.join(o)}" for c, o, _ in HYDRA_CATALOGUE])
+def test_hydra_command_line_errors_are_one_line_exit_2(command, overrides, named, tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
+    args = [o.format(file=_write_a_file(tmp_path)) for o in overrides]
+    r = subprocess.run([sys.executable, "-m", f"bc_lightning.{command}", *args], capture_output=True, text=True,
+                       cwd=tmp_path, env=env, timeout=120)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2, r.stderr
+    assert len(lines) == 1 and lines[0].startswith("error: ") and named in lines[0], r.stderr
+    assert "+" not in lines[0].split("error: ", 1)[1].split()[0], "no advice to add a misspelled key with +"
+    assert not (tmp_path / "outputs").exists(), "no run folder was made"

@@ -119,4 +119,4 @@ def test_every_command_tunes_the_allocator_before_it_runs(monkeypatch):
 
     pkg = Path(bc_lightning.__file__).parent
     for name in ("train", "evaluate", "generate", "synthesize", "player", "identify", "report"):
-        assert "run_cli(main)" in (pkg / f"{name}.py").read_text(), name
+        assert "run_cli(main" in (pkg / f"{name}.py").read_text(), name

@@ -161,6 +161,60 @@ def test_seed_overlap_refused_or_forced():
         check_seeds(Condition.from_config(cfg.eval[name]), {s.seed for s in Protocol().specs(5000)})
 
 
+def test_an_interrupted_evaluate_keeps_each_finished_condition_and_completes_the_rest(tmp_path, monkeypatch, caplog):
+    import lightning as L
+    from hydra import compose, initialize_config_dir
+
+    from bc_lightning import conf_dir
+    from bc_lightning.evaluate import evaluate_checkpoints
+    from bc_lightning.evaluation import algorithm1
+    from bc_lightning.models import CNNImitator
+
+    model = CNNImitator(n_actions=4, game="Breakout")
+    trainer = L.Trainer(max_steps=0, logger=False, enable_checkpointing=False, enable_progress_bar=False)
+    trainer.strategy.connect(model)
+    ckpt = tmp_path / "cnn.ckpt"
+    trainer.save_checkpoint(ckpt)
+
+    def cfg(out):
+        with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+            return compose("evaluate", overrides=[
+                f"checkpoints=[{ckpt}]", f"paths.output_dir={out}", f"paths.cache_dir={tmp_path / 'cache'}",
+                "eval.interpolatory.episodes=3", "eval.extrapolatory.episodes=2", "eval.extrapolatory.max_steps=200",
+                "n_envs=3"])
+
+    whole = evaluate_checkpoints(cfg(tmp_path / "whole"))
+    real, calls = algorithm1.evaluate, []
+
+    def ctrl_c_on_the_second(*a, **kw):
+        calls.append(a[3].name)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(*a, **kw)
+
+    monkeypatch.setattr(algorithm1, "evaluate", ctrl_c_on_the_second)
+    out = tmp_path / "cut"
+    with pytest.raises(KeyboardInterrupt):
+        evaluate_checkpoints(cfg(out))
+    assert (out / "conditions" / "interpolatory.json").is_file() and not (out / "results.json").exists()
+    assert "kept interpolatory" in caplog.text and "python -m bc_lightning.evaluate" in caplog.text
+    calls.clear()
+    monkeypatch.setattr(algorithm1, "evaluate", lambda *a, **kw: calls.append(a[3].name) or real(*a, **kw))
+    done = evaluate_checkpoints(cfg(out))
+    assert calls == ["extrapolatory"], "only the condition left is played"
+    def untimed(path):  # the same bytes but the wall times, which no two runs share
+        res = json.loads(path.read_text())
+        for v in res["imitators"].values():
+            for c in ("interpolatory", "extrapolatory"):
+                v[c].pop("wall_time_s"), v[c].pop("steps_per_s")
+        return res
+
+    assert set(done["imitators"]["cnn"]) == set(whole["imitators"]["cnn"])
+    assert untimed(out / "results.json") == untimed(tmp_path / "whole" / "results.json"), (
+        "the completed run equals an uninterrupted one")
+    assert (out / "eval_per_episode.csv").read_text() == (tmp_path / "whole" / "eval_per_episode.csv").read_text()
+
+
 def test_evaluate_command_refuses_wrong_checkpoint_then_runs(tmp_path, breakout_player):
     import lightning as L
     from hydra import compose, initialize_config_dir

@@ -204,7 +204,7 @@ def ensure_dataset(
 def _info(records: list[dict], root: Path, steps: int, wall: float, generated: bool) -> dict:
     disk = sum(p.stat().st_size for p in (root / "trajectories").glob("*") if p.is_file())
     return {
-        "dataset_dir": str(root),
+        "dataset_dir": str(root.absolute()),
         "summary": summarize(records),
         "generated": generated,
         "generated_steps": int(steps),

@@ -26,6 +26,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from bc_lightning.config_checks import check_train
 from bc_lightning.data.protocol import Protocol
 from bc_lightning.identification.calibration import fit_temperature, log_softmax
 from bc_lightning.identification.likelihood import (
@@ -159,6 +160,8 @@ def run_identification(cfg: DictConfig) -> dict:
         check_player_fits(p, game, na)
         players.append(p)
     ccfgs = [clone_config(cfg, e, k, out_dir) for k, e in enumerate(roster)]
+    for c in ccfgs:  # each clone's whole training config, as train checks its own, before any clone trains
+        check_train(c)
     seeds: set[int] = set()
     for c, p in zip(ccfgs, players, strict=True):
         seeds |= training_seeds(c, p)

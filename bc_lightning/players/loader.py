@@ -171,7 +171,7 @@ class FilePlayer:
     def record(self) -> dict:
         """What a run's results say about the player (provenance included)."""
         rec = {"name": self.name, "identity": self.identity, "source": self.source, "format": self.format,
-               "algo": self.algo, "sha256": self.policy.sha256, "file": str(self.path)}
+               "algo": self.algo, "sha256": self.policy.sha256, "file": str(self.path.absolute())}
         if self.revision:
             rec["revision"] = self.revision
         if self.fails_skill_test:  # only then: older manifests stay byte-identical
