@@ -13,7 +13,9 @@ from pathlib import Path
 import lightning as L
 import numpy as np
 import torch
-from lightning.pytorch.callbacks import ModelCheckpoint
+from lightning.pytorch.callbacks import ModelCheckpoint, RichProgressBar
+
+from bc_lightning.progress import clock_text
 
 log = logging.getLogger(__name__)
 
@@ -167,6 +169,32 @@ class ResumeState(L.Callback):
 
     def on_exception(self, trainer: L.Trainer, pl_module: L.LightningModule, exception: BaseException) -> None:
         self._restore()
+
+
+class RunProgressBar(RichProgressBar):
+    """Lightning's rich bar, counting epochs from 1 (a one-epoch run reads ``Epoch 1/1``, not
+    ``Epoch 0/0``) and, from the second epoch on, with the ETA of all the epochs left."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._epoch_started: dict[int, float] = {}
+
+    def on_train_epoch_start(self, trainer, pl_module) -> None:
+        self._epoch_started.setdefault(trainer.current_epoch, time.monotonic())
+        super().on_train_epoch_start(trainer, pl_module)
+
+    def _get_train_description(self, current_epoch: int) -> str:
+        total = self.trainer.max_epochs
+        text = f"Epoch {current_epoch + 1}" + (f"/{total}" if total is not None and total > 0 else "")
+        done = sorted(e for e in self._epoch_started if e < current_epoch)
+        if total and done and current_epoch in self._epoch_started:
+            # Seconds per epoch from the epochs of this segment, times the epochs left (this one included).
+            per_epoch = (self._epoch_started[current_epoch] - self._epoch_started[done[0]]) / (current_epoch - done[0])
+            left = per_epoch * (total - current_epoch) - (time.monotonic() - self._epoch_started[current_epoch])
+            text += f" (training ETA {clock_text(max(left, 0.0))})"
+        if len(self.validation_description) > len(text):
+            text = f"{text:{len(self.validation_description)}}"
+        return text
 
 
 class TimedCheckpoint(ModelCheckpoint):

@@ -15,6 +15,7 @@ from omegaconf import DictConfig
 
 from bc_lightning import conf_dir
 from bc_lightning.config_checks import cli_errors, run_cli
+from bc_lightning.console import quiet_console
 
 log = logging.getLogger(__name__)
 
@@ -27,6 +28,7 @@ def identify(cfg: DictConfig) -> dict:
 
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="identify")
 def main(cfg: DictConfig) -> None:
+    quiet_console()  # one copy of each Lightning line, no adverts, for every clone it trains
     with cli_errors(cfg):  # a bad roster, player, seed or clone config: one line, exit 2, before any training
         res = identify(cfg)
     acc = res["accuracy"]

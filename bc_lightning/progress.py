@@ -47,22 +47,61 @@ class Progress:
         parts = [f"{self.done}/{self.total} {self.unit}", f"{rate:.2f}/s"]
         if self.steps:
             parts.append(self.steps_text())
-        parts.append(f"{_clock(dt)} elapsed")
+        parts.append(f"{clock_text(dt)} elapsed")
         if self.done < self.total:
-            parts.append(f"ETA {_clock(eta)}")
+            parts.append(f"ETA {clock_text(eta)}")
         return ", ".join(parts)
 
 
-def _clock(s: float) -> str:
+def clock_text(s: float) -> str:
+    """Seconds as ``mm:ss`` (``h:mm:ss`` from an hour on); ``?`` for NaN."""
     if s != s:  # nan
         return "?"
     s = int(s)
     return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60:02d}:{s % 60:02d}"
 
 
+def _live_console():
+    """The console the live bars draw on (a function, so that tests can give it a buffer)."""
+    from rich.console import Console
+
+    return Console(stderr=True)
+
+
+class _ThroughConsole:
+    """A stream for logging handlers while a live display runs: each record is printed by the
+    display's console above the bars, whole, instead of being overdrawn by their next redraw."""
+
+    def __init__(self, console) -> None:
+        self.console = console
+
+    def write(self, text: str) -> None:
+        if text.strip():
+            self.console.print(text.rstrip("\n"), markup=False, highlight=False, soft_wrap=True)
+
+    def flush(self) -> None:
+        pass
+
+
+@contextmanager
+def _logging_through(console) -> Iterator[None]:
+    """Point the root logger's terminal handlers at ``console`` for the duration."""
+    handlers = [h for h in logging.getLogger().handlers
+                if type(h) is logging.StreamHandler and h.stream in (sys.stderr, sys.stdout)]
+    saved = [h.setStream(_ThroughConsole(console)) for h in handlers]
+    try:
+        yield
+    finally:
+        for h, stream in zip(handlers, saved, strict=True):
+            h.setStream(stream)
+
+
 @contextmanager
 def progress(total: int, description: str, unit: str) -> Iterator[Progress]:
-    """``with progress(300, "generating Breakout", "trajectories") as p: ... p.advance(1, steps=k)``."""
+    """``with progress(300, "generating Breakout", "trajectories") as p: ... p.advance(1, steps=k)``.
+
+    On a terminal the bar is transient: once its step ends (done, failed or interrupted) it
+    leaves one log line with the final count and times, and no stale bar stays on screen."""
     if not sys.stderr.isatty():
         p = Progress(total, description, unit)
         yield p
@@ -70,8 +109,14 @@ def progress(total: int, description: str, unit: str) -> Iterator[Progress]:
     from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn, TimeRemainingColumn
     from rich.progress import Progress as RichProgress
 
-    with RichProgress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                      TextColumn(unit), TextColumn("{task.fields[steps]}"), TimeElapsedColumn(),
-                      TextColumn("ETA"), TimeRemainingColumn(), transient=False) as bar:
-        task = bar.add_task(description, total=total, steps="")
-        yield Progress(total, description, unit, bar, task)
+    console = _live_console()
+    bar = RichProgress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                       TextColumn(unit), TextColumn("{task.fields[steps]}"), TimeElapsedColumn(),
+                       TextColumn("ETA"), TimeRemainingColumn(), transient=True, console=console)
+    task = bar.add_task(description, total=total, steps="")
+    p = Progress(total, description, unit, bar, task)
+    try:
+        with _logging_through(console), bar:  # the handlers first: the live display replaces sys.stderr
+            yield p
+    finally:
+        log.info("%s: %s", description, p.status())

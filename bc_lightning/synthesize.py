@@ -226,6 +226,8 @@ def main(cfg: DictConfig) -> None:
     print(json.dumps({k: s[k] for k in ("game", "prior", "samples", "encoded")}, indent=1))
     for g, v in s["groups"].items():
         print(f"  {g:6s} {'+'.join(v['actions']):40s} top p = {', '.join(f'{x:.2f}' for x in v['top_scores'])}")
+    print(f"images and synthesize.json: {cfg.paths.output_dir} (TensorBoard: tensorboard --logdir "
+          f"{Path(cfg.paths.output_dir) / 'tensorboard'})")
 
 
 if __name__ == "__main__":

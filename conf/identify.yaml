@@ -44,6 +44,19 @@ eval:
     episodes: 30        # per driver, all clones on the same episodes (the paper's Table III uses 300)
 
 hydra:
+  help:
+    header: |
+      Usage: python -m bc_lightning.identify game=<Game> players=[<player>,<player>,...] [key=value ...]
+        Who is playing? One clone per player (model=cnn, or model=combined); held-out trajectories
+        identified by the clones' likelihoods against the number of steps observed; cross-imitation.
+        Writes identify.json, identify.md, accuracy.csv and the PNGs into the run folder it prints.
+      Players: embedded, embedded:<variant>, hub, random, random:<seed>, file:<SB3 .zip or SB2 zoo .pkl>.
+      Examples:
+        python -m bc_lightning.identify game=Breakout players=[embedded,random]
+        python -m bc_lightning.identify game=Breakout players=[embedded,embedded:ppo-s1-100k] model=combined
+      Options: players, model, epochs, data.protocol.trajectories, eval.heldout.episodes,
+        eval.interpolatory.episodes, identify.cross_imitation, identify.pooled_vae, seed.
+      (Hydra's full list of config groups and values follows.)
   run:
     dir: outputs/identify/${game.name}/${hydra:runtime.choices.model}/${now:%Y-%m-%d_%H-%M-%S}
   sweep:

@@ -120,3 +120,65 @@ def test_every_command_tunes_the_allocator_before_it_runs(monkeypatch):
     pkg = Path(bc_lightning.__file__).parent
     for name in ("train", "evaluate", "generate", "synthesize", "player", "identify", "report"):
         assert "run_cli(main" in (pkg / f"{name}.py").read_text(), name
+    # ... and every Hydra command quiets Lightning's console first (identify trains many clones).
+    import ast
+
+    for name in ("train", "evaluate", "generate", "synthesize", "player", "identify"):
+        tree = ast.parse((pkg / f"{name}.py").read_text())
+        main_fn = next(f for f in tree.body if isinstance(f, ast.FunctionDef) and f.name == "main")
+        first = main_fn.body[0]
+        assert isinstance(first, ast.Expr) and ast.unparse(first) == "quiet_console()", name
+
+
+def test_log_lines_during_a_live_bar_are_printed_whole_and_no_bar_stays(monkeypatch):
+    """A log record while a bar is live goes through the bar's console (whole, above the bar),
+    and a finished or interrupted bar leaves one summary line, not a stale bar."""
+    import io
+    import logging
+    import sys
+
+    from rich.console import Console
+
+    from bc_lightning import progress as progress_mod
+
+    class Tty(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    term, screen = Tty(), io.StringIO()
+    monkeypatch.setattr(sys, "stderr", term)
+    monkeypatch.setattr(progress_mod, "_live_console",
+                        lambda: Console(file=screen, force_terminal=True, width=200, color_system=None))
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("%(message)s"))
+    root = logging.getLogger()
+    monkeypatch.setattr(root, "handlers", [handler])
+    monkeypatch.setattr(root, "level", root.level)  # restored afterwards; setLevel also clears the loggers' caches
+    root.setLevel(logging.INFO)
+    line = "interpolatory: Algorithm-1 accuracy 91.2% +- 0.7 over 300 episodes (a long result line)"
+    try:
+        with progress_mod.progress(4, "evaluating", "episodes") as p:
+            p.advance(1)
+            logging.getLogger("bc_lightning.test").info(line)
+            raise KeyboardInterrupt
+    except KeyboardInterrupt:
+        pass
+    assert line in screen.getvalue(), "printed whole by the live console"
+    assert line not in term.getvalue(), "not written under the bar's redraw"
+    assert handler.stream is term, "the handler has its terminal back"
+    assert "evaluating: 1/4 episodes" in term.getvalue(), "one summary line where the bar was"
+
+
+def test_the_epoch_bar_counts_from_one_and_gives_the_training_eta(monkeypatch):
+    from types import SimpleNamespace
+
+    from bc_lightning import callbacks
+
+    bar = callbacks.RunProgressBar()
+    bar._trainer = SimpleNamespace(max_epochs=1)
+    assert bar._get_train_description(0).strip() == "Epoch 1/1", "a one-epoch run is not Epoch 0/0"
+    bar._trainer = SimpleNamespace(max_epochs=20)
+    clock = iter([100.0, 160.0, 160.0])  # epoch 0 started at 100 s, epoch 1 at 160 s, asked at 160 s
+    monkeypatch.setattr(callbacks.time, "monotonic", lambda: next(clock))
+    bar._epoch_started = {0: next(clock), 1: next(clock)}
+    assert bar._get_train_description(1).strip() == "Epoch 2/20 (training ETA 19:00)"

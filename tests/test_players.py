@@ -250,6 +250,26 @@ def test_hub_offline_fails_fast_with_alternatives(tmp_path, monkeypatch):
     assert "player=file" in str(e.value) and "player=embedded" in str(e.value)
 
 
+def test_hub_unreachable_without_the_offline_flag_fails_at_once(tmp_path, monkeypatch):
+    """No HF_HUB_OFFLINE, no network: one quick probe, not the download client's retries; the
+    message offers only the players that exist for the game."""
+    import time
+
+    from bc_lightning.players import sources
+
+    monkeypatch.delenv("HF_HUB_OFFLINE", raising=False)
+    monkeypatch.setenv("HF_ENDPOINT", "http://127.0.0.1:9")  # the discard port: refused at once
+    t0 = time.monotonic()
+    with pytest.raises(PlayerLoadError, match="cannot be reached") as e:
+        load_hub("Breakout", cache_dir=str(tmp_path / "empty"))
+    assert time.monotonic() - t0 < 3.0
+    assert "player=embedded" in str(e.value)
+    monkeypatch.setattr(sources, "embedded_games", lambda: [])
+    with pytest.raises(PlayerLoadError) as e:
+        load_hub("Breakout", cache_dir=str(tmp_path / "empty"))
+    assert "player=embedded" not in str(e.value) and "player=file" in str(e.value)
+
+
 def test_hub_player_from_local_cache_in_hub_layout(tmp_path, monkeypatch):
     """A zip laid out as huggingface_hub caches it loads through player=hub, with no network."""
     monkeypatch.setenv("HF_HUB_OFFLINE", "1")

@@ -85,6 +85,20 @@ def _revision(local: str) -> str | None:
     return parts[parts.index("snapshots") + 1] if "snapshots" in parts[:-1] else None
 
 
+def _hub_reachable(timeout_s: float = 3.0) -> bool:
+    """Whether a TCP connection to the Hub's endpoint opens within ``timeout_s``: one quick
+    probe, so that an offline machine fails in seconds instead of after the client's retries."""
+    import socket
+    from urllib.parse import urlparse
+
+    url = urlparse(os.environ.get("HF_ENDPOINT", "https://huggingface.co"))
+    try:
+        with socket.create_connection((url.hostname or "huggingface.co", url.port or 443), timeout=timeout_s):
+            return True
+    except OSError:
+        return False
+
+
 def load_hub(game: str, cache_dir: str | None = None, trust_pickle: bool = False,
              sha256: str | None = None) -> FilePlayer:
     """``player=hub``: ``sb3/dqn-{Game}NoFrameskip-v4``, from the local cache when it is there.
@@ -93,10 +107,10 @@ def load_hub(game: str, cache_dir: str | None = None, trust_pickle: bool = False
     trained further. The revision downloaded is recorded as ``player.revision``.
     """
     repo_id, filename = hub_repo(game)
-    hint = (
-        f"Could not get {repo_id}/{filename} from the Hugging Face Hub (offline?). "
-        "Use player=embedded (ships with the package) or player=file player.path=<local zip>"
-    )
+    # Only the players that exist for this game are offered.
+    others = ("player=embedded (ships with the package) or " if game in embedded_games() else "") + \
+        "player=file player.path=<a local SB3 .zip or SB2 zoo .pkl>"
+    hint = f"Could not get {repo_id}/{filename} from the Hugging Face Hub (offline?). Use {others}"
     try:
         from huggingface_hub import hf_hub_download
     except ImportError as e:
@@ -106,6 +120,8 @@ def load_hub(game: str, cache_dir: str | None = None, trust_pickle: bool = False
     except Exception:  # noqa: BLE001 - not cached: try the network once, briefly
         if os.environ.get("HF_HUB_OFFLINE", "0") not in ("0", "", "false", "False"):
             raise PlayerLoadError(f"{hint}. HF_HUB_OFFLINE is set and the file is not cached.") from None
+        if not _hub_reachable():  # offline: at once, not after the client's retries
+            raise PlayerLoadError(f"{hint}. The Hub cannot be reached and the file is not cached.") from None
         try:
             local = hf_hub_download(repo_id, filename, cache_dir=cache_dir, etag_timeout=5)
         except Exception as e:

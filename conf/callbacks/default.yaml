@@ -32,7 +32,7 @@ lr_monitor:
   _target_: lightning.pytorch.callbacks.LearningRateMonitor
   logging_interval: step
 progress_bar:
-  _target_: lightning.pytorch.callbacks.RichProgressBar
+  _target_: bc_lightning.callbacks.RunProgressBar
 finite_guard:
   _target_: bc_lightning.callbacks.FiniteLossGuard
 stage_checkpoint:   # keeps the Separate VAE's stage-1 checkpoint; a no-op for the other models
