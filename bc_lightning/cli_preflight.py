@@ -127,6 +127,7 @@ def preflight(config_name: str, argv: list[str], command: str) -> None:
         first = str(e).splitlines()[0].rstrip(".")
         if first.startswith("Ambiguous value") and _sweeps(config_name, argv):
             return  # a sweep value in a config that is a multirun (hparams_search=...): Hydra's to expand
+        if first.startswith("Ambiguous value"):
             raise CommandLineError(f"{first}: write key=[a,b] for a list, quote it for a string, or add "
                                    "--multirun to sweep over it.") from None
         raise CommandLineError(f"{first}.") from None

@@ -281,3 +281,12 @@ def test_hydra_command_line_errors_are_one_line_exit_2(command, overrides, named
     assert len(lines) == 1 and lines[0].startswith("error: ") and named in lines[0], r.stderr
     assert "+" not in lines[0].split("error: ", 1)[1].split()[0], "no advice to add a misspelled key with +"
     assert not (tmp_path / "outputs").exists(), "no run folder was made"
+
+
+def test_sweep_values_of_a_multirun_config_are_left_to_hydra():
+    """hparams_search=... makes the run a multirun: a comma list on its command line is a sweep, not an error."""
+    from bc_lightning.cli_preflight import CommandLineError, preflight
+
+    preflight("train", ["hparams_search=mspacman_cnn", "model.lr=0.001,0.01"], "train")
+    with pytest.raises(CommandLineError, match="--multirun"):
+        preflight("train", ["model.lr=0.001,0.01"], "train")
