@@ -483,6 +483,23 @@ def test_value_based_player_survives_sigkill_resumes_with_a_refill_and_reproduce
         again = train_player(compose("train_player", overrides=[*args, "evaluate_only=true"]))
     assert again["scores"] == card["scores"] and again["sticky_scores"] == card["sticky_scores"]
 
+    # What ships (embed's playing_copy): no optimizer and no target network, the same greedy actions.
+    import zipfile
+
+    from bc_lightning.players.embed import playing_copy
+    from bc_lightning.players.loader import load_player
+    from bc_lightning.players.sb3_zip import load_weights
+
+    src, shipped = tmp_path / "MsPacman_with_optimizer.zip", tmp_path / "shipped.zip"
+    assert playing_copy(src, shipped) == 10  # quantile_net_target's 10 tensors
+    with zipfile.ZipFile(shipped) as z:
+        assert "policy.optimizer.pth" not in z.namelist()
+        keys = load_weights(z.read("policy.pth"), "policy.pth", shipped)
+    assert keys and not any("_target." in k for k in keys)
+    assert shipped.stat().st_size < 0.6 * (tmp_path / "MsPacman.zip").stat().st_size
+    obs = np.random.default_rng(0).integers(0, 256, (16, 4, 84, 84), dtype=np.uint8)
+    np.testing.assert_array_equal(load_player(shipped, "MsPacman").act(obs), load_player(src, "MsPacman").act(obs))
+
 
 def test_shipping_a_snapshot_states_its_cost_and_refuses_one_that_does_not_play(tmp_path, monkeypatch):
     """players.embed: a checkpoint ships with the run's record, its wall time, the training curve

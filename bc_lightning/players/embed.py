@@ -13,12 +13,15 @@ score with sticky actions, and the action distribution.
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import logging
 import re
 import time
+import zipfile
 from pathlib import Path
 
+import torch
 import yaml
 
 from bc_lightning.games import check_game
@@ -26,7 +29,8 @@ from bc_lightning.players.half_precision import fp16_check, halve_weights
 from bc_lightning.players.loader import load_player
 from bc_lightning.players.sources import embedded_path
 from bc_lightning.players.ppo_training import (ALGORITHM_NAMES, checkpoint_path, checkpoint_steps, evaluate_card,
-                                               list_checkpoints, read_history, strip_optimizer)
+                                               list_checkpoints, read_history)
+from bc_lightning.players.sb3_zip import load_weights
 
 log = logging.getLogger(__name__)
 
@@ -61,6 +65,21 @@ def training_curve(run: Path) -> list[list[float]]:
             if m and m.group(2) != "nan":
                 curve[int(m.group(1))] = float(m.group(2))
     return [[k, curve[k]] for k in sorted(curve)]
+
+
+def peak_rss_to(run: Path, history: list[dict], steps: int | None) -> float | None:
+    """The training's peak resident memory (MB) up to ``steps`` (None: the whole run): from the
+    segments' end events and the train.log lines (``steps N ... peak RSS M MB``), so that a
+    segment that was killed, and so wrote no end event, still counts."""
+    peaks = [float(e["peak_rss_mb"]) for e in history
+             if e.get("peak_rss_mb") and (steps is None or e.get("steps", 0) <= steps)]
+    log_file = run / "train.log"
+    if log_file.is_file():
+        for line in log_file.read_text().splitlines():
+            m = re.search(r"steps (\d+) .*peak RSS (\d+) MB", line)
+            if m and (steps is None or int(m.group(1)) <= steps):
+                peaks.append(float(m.group(2)))
+    return max(peaks) if peaks else None
 
 
 def snapshot_wall_time(history: list[dict], steps: int, ckpt: Path) -> tuple[float, str]:
@@ -105,7 +124,7 @@ def run_card(run: Path, game: str, steps: int | None) -> tuple[Path, dict]:
         "seed": int(cfg["seed"]),
         "training_precision": cfg.get("precision", "fp32"),  # of the PPO updates (bf16: autocast CNN)
         "training_device": next((e.get("device") for e in reversed(history) if e["event"] == "start"), None),
-        "peak_rss_mb": max((e.get("peak_rss_mb", 0.0) for e in history), default=None),
+        "peak_rss_mb": peak_rss_to(run, history, steps),
         "command": history[0]["command"],
         "history": history,
         "training_curve": training_curve(run),
@@ -134,6 +153,27 @@ def run_card(run: Path, game: str, steps: int | None) -> tuple[Path, dict]:
     return src, card
 
 
+def playing_copy(src: Path, dst: Path) -> int:
+    """Copy the SB3 zip ``src`` to ``dst`` with only what a greedy player uses: no optimizer state,
+    and for a value-based player no target network (``*_target.*``). Returns the tensors dropped."""
+    dropped = 0
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            if item.filename == "policy.optimizer.pth":
+                continue
+            blob = zin.read(item.filename)
+            if item.filename == "policy.pth":
+                state = load_weights(blob, "policy.pth", src)
+                keep = {k: v for k, v in state.items() if "_target." not in k}
+                dropped = len(state) - len(keep)
+                if dropped:
+                    buf = io.BytesIO()
+                    torch.save(keep, buf)
+                    blob = buf.getvalue()
+            zout.writestr(item, blob)
+    return dropped
+
+
 def ship(src: Path, game: str, card: dict, *, variant: str | None = None, episodes: int = 10,
          seed: int = 10_000, fp16: bool = True, keep_failing: bool = False) -> dict:
     """Write ``src`` as the embedded player ``game``/``variant``, in fp16 when its greedy actions
@@ -141,10 +181,13 @@ def ship(src: Path, game: str, card: dict, *, variant: str | None = None, episod
     check_game(game)
     dst = embedded_path(game, variant)
     tmp32, tmp16 = dst.with_suffix(".fp32.tmp"), dst.with_suffix(".fp16.tmp")
-    strip_optimizer(src, tmp32)
+    dropped = playing_copy(src, tmp32)
+    if dropped:
+        card["not_shipped"] = (f"the target network ({dropped} tensors): a greedy player never uses it, and it "
+                               "is half a value-based file; SB3's own loader (trust_pickle) needs it to resume training")
     chosen = tmp32
     if fp16:
-        halve_weights(src, tmp16)
+        halve_weights(tmp32, tmp16)
         check = fp16_check(load_player(tmp32, game), load_player(tmp16, game), game)
         card["fp16_check"] = check
         if check["agreeing"] == check["observations"]:
