@@ -77,3 +77,40 @@ def test_in_progress_keeps_one_resumable_checkpoint_and_restores_only_forward(tm
     assert sh("drop", "MsPacman-qrdqn").returncode == 0 and not (tmp_path / "in_progress").exists()
     bad = sh("restore", "nothing-here")
     assert bad.returncode == 2 and bad.stderr.startswith("error: no in_progress/nothing-here")
+
+
+def test_a_sweep_keeps_its_finished_points_and_restores_them(tmp_path):
+    """results/sweep_mspacman/keep.sh: save keeps each finished point's point.json, results.json and
+    .hydra/ (never a checkpoint, never an unfinished point), with a README line; restore puts them
+    back where a re-run of the sweep skips them; drop removes the folder and the README."""
+    import os
+
+    script = ROOT / "results" / "sweep_mspacman" / "keep.sh"
+    live = tmp_path / "multirun" / "sweep_mspacman" / "mspacman_combined"
+    for job, done in (("0", True), ("1", False)):
+        d = live / job
+        (d / ".hydra").mkdir(parents=True)
+        (d / "point.json").write_text('{"overrides": ["model.lr=0.001"]}\n')
+        (d / ".hydra" / "overrides.yaml").write_text("- model.lr=0.001\n")
+        (d / "checkpoints").mkdir()
+        (d / "checkpoints" / "last.ckpt").write_bytes(b"x" * 1000)
+        if done:
+            (d / "results.json").write_text('{"status": "ok"}\n')
+    env = {**os.environ, "BC_ROOT": str(tmp_path)}
+
+    def sh(*args):
+        return subprocess.run(["bash", str(script), *args], capture_output=True, text=True, env=env, check=False)
+
+    r = sh("save")
+    assert r.returncode == 0, r.stderr
+    kept = tmp_path / "in_progress" / "sweep_mspacman" / "mspacman_combined"
+    assert sorted(p.relative_to(kept).as_posix() for p in kept.rglob("*") if p.is_file()) == [
+        "0/.hydra/overrides.yaml", "0/point.json", "0/results.json"]
+    readme = (tmp_path / "in_progress" / "README.md").read_text()
+    assert "`sweep_mspacman`: 1 finished points kept" in readme and "run_sweeps.sh" in readme
+    import shutil
+
+    shutil.rmtree(tmp_path / "multirun")  # a fresh clone
+    assert sh("restore").returncode == 0
+    assert (live / "0" / "results.json").read_text() == '{"status": "ok"}\n' and not (live / "1").exists()
+    assert sh("drop").returncode == 0 and not (tmp_path / "in_progress").exists()

@@ -24,14 +24,17 @@ readme() {  # in_progress/README.md: one line per unfinished run, with the comma
   {
     echo "# Unfinished long runs"
     echo
-    echo "Each folder holds one run's latest resumable checkpoint (weights, target network, optimizer,"
-    echo "counters; no replay buffer), its history and its Hydra config, kept by"
-    echo "\`results/players/in_progress.sh save <run folder>\`. A fresh clone resumes a run with the two"
-    echo "commands on its line (restore copies it into players_out/, then the run's own command goes on"
-    echo "from the checkpoint, refilling the replay buffer first). The folder goes once the player ships."
+    echo "Each folder holds one unfinished run. A player training keeps its latest resumable checkpoint"
+    echo "(weights, target network, optimizer, counters; no replay buffer), its history and its Hydra"
+    echo "config (\`results/players/in_progress.sh save <run folder>\`): a fresh clone resumes it with the"
+    echo "two commands on its line (restore copies it into players_out/, then the run's own command goes"
+    echo "on from the checkpoint, refilling the replay buffer first). A sweep keeps its finished points"
+    echo "(\`results/sweep_mspacman/keep.sh save\`). A folder goes once its result ships."
     echo
     for d in "$root"/in_progress/*/; do
       local n; n=$(basename "$d")
+      # Another kind of run (a sweep) writes its own line: results/sweep_mspacman/keep.sh.
+      if [ -f "$d/resume.txt" ]; then echo "- \`$n\`: $(cat "$d/resume.txt")"; continue; fi
       local c; c=$(ls "$d"checkpoints/*_steps.zip | head -1)
       local cmd; cmd=$(python -c 'import json,sys; print([e for e in map(json.loads, filter(str.strip, open(sys.argv[1]))) if e["event"] == "start"][-1]["command"])' "$d/history.jsonl")
       echo "- \`$n\`: $(steps_of "$c") steps. \`results/players/in_progress.sh restore $n && $cmd\`"
@@ -67,7 +70,8 @@ case "${1:-}" in
   drop)
     name=${2:?give the run name}; rm -rf "$root/in_progress/$name"; echo "dropped in_progress/$name"
     readme ;;
-  *) echo "usage: $0 save <run folder> | restore <run name> | drop <run name>" >&2; exit 2 ;;
+  readme) readme ;;  # rewrite in_progress/README.md (keep.sh of a sweep calls it)
+  *) echo "usage: $0 save <run folder> | restore <run name> | drop <run name> | readme" >&2; exit 2 ;;
 esac
 exit
 }

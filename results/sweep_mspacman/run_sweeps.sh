@@ -40,6 +40,8 @@ lane_b() {
   # shellcheck disable=SC2046
   sweep mspacman_separate_predictor $(winner "$out/mspacman_separate.csv" val/loss_recon min)
 }
+# Points finished on another machine come back from the repository first (keep.sh save kept them).
+results/sweep_mspacman/keep.sh restore
 # The four sweeps share one dataset (the same player and 18 trajectories): generated once, first.
 python -m bc_lightning.generate game=MsPacman budget=sweep_cpu >>"$out/generate.log" 2>&1
 lane_a & a=$!
