@@ -24,9 +24,14 @@ NB = {
         ("md", "# 01 · A tour of a generated dataset\n\nFrames, stacks, actions, start conditions and trajectory "
                "lengths of one dataset folder (set `BC_DATASET`, or the newest under the cache is used). "
                "Generate one with `python -m bc_lightning.generate game=Breakout`."),
-        ("code", SETUP),
+        ("code", SETUP + '''
+# What this notebook needs, said here if it is missing:
+found = sorted(glob.glob(str(CACHE / "datasets" / "*" / "manifest.json")), key=os.path.getmtime)
+ds_dir = os.environ.get("BC_DATASET") or (str(Path(found[-1]).parent) if found else None)
+if ds_dir is None:
+    raise RuntimeError(f"No dataset under {CACHE}: run `python -m bc_lightning.generate game=Breakout`, "
+                       "or set BC_DATASET=<a dataset folder> (and BC_CACHE for another cache).")'''),
         ("code", '''from bc_lightning.data.store import DatasetReader
-ds_dir = os.environ.get("BC_DATASET") or max(glob.glob(str(CACHE / "datasets" / "*" / "manifest.json")), key=os.path.getmtime).rsplit("/", 1)[0]
 reader = DatasetReader(ds_dir)
 m = reader.manifest
 print(m["game"], "| player", m["player"]["name"], "|", m["trajectories_count"], "trajectories,", m["steps_count"], "steps")
@@ -60,7 +65,13 @@ print(f"repeated (sticky) steps: {rep.mean():.1%}; mean raw return {np.mean([r['
         ("md", "# 02 · The latent space of a Combined VAE\n\nSynthetic stacks sampled from N(μ, Σ) of the training "
                "set's latent means, a traversal, and the predicted action over the first two principal components. "
                "Set `BC_CKPT` to a combined checkpoint and `BC_DATASET` to its dataset."),
-        ("code", SETUP),
+        ("code", SETUP + '''
+# What this notebook needs, said here if it is missing:
+missing = [v for v in ("BC_CKPT", "BC_DATASET") if not os.environ.get(v)]
+if missing:
+    raise RuntimeError("Set " + " and ".join(missing) + ": BC_CKPT=<a Combined VAE checkpoint> and "
+                       "BC_DATASET=<the dataset it trained on>. `python -m bc_lightning.train experiment=quick` "
+                       "makes both: its results.json names them (checkpoints.last, dataset.dir).")'''),
         ("code", '''import torch
 from bc_lightning.data.store import DatasetReader
 from bc_lightning.data.datamodule import StackDataset
@@ -209,6 +220,8 @@ def main() -> None:
         nb = nbf.v4.new_notebook()
         nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
         nb.cells = [nbf.v4.new_markdown_cell(src) if kind == "md" else nbf.v4.new_code_cell(src) for kind, src in cells]
+        for i, cell in enumerate(nb.cells):  # fixed ids: regenerating changes only what changed
+            cell.id = f"{name.split('_')[0]}-{i}"
         nbf.write(nb, HERE / name)
 
 

@@ -322,3 +322,20 @@ def test_synthesize_fits_the_prior_on_the_checkpoints_own_training_data(quick_ru
                                                "samples=16", "top_k=1", "traversal_steps=2"])
     s = synthesize(cfg)
     assert s["encoded"] == res["dataset"]["train_samples"]
+
+
+@pytest.mark.parametrize(("nb", "says"), [("01_dataset.ipynb", "No dataset under"), ("02_latent_space.ipynb", "Set BC_CKPT")])
+def test_a_notebook_says_what_it_is_missing_in_its_first_code_cell(nb, says, tmp_path, monkeypatch):
+    import nbformat
+    from nbclient import NotebookClient
+    from nbclient.exceptions import CellExecutionError
+
+    for v in ("BC_DATASET", "BC_CKPT"):
+        monkeypatch.delenv(v, raising=False)
+    monkeypatch.setenv("BC_CACHE", str(tmp_path / "empty-cache"))
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+    book = nbformat.read(REPO / "notebooks" / nb, as_version=4)
+    with pytest.raises(CellExecutionError, match=says):
+        NotebookClient(book, timeout=120, kernel_name="python3", resources={"metadata": {"path": str(REPO)}}).execute()
+    code = [c for c in book.cells if c.cell_type == "code"]
+    assert code[0].outputs and all(not c.outputs for c in code[1:]), "it stops in the first code cell"
