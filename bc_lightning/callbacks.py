@@ -228,7 +228,7 @@ class SyntheticFrames(L.Callback):
         if not trainer.is_global_zero or not hasattr(pl_module, "decoder") or trainer.datamodule is None:
             return
         from bc_lightning.games import action_labels
-        from bc_lightning.synthesize import synthetic_frames_figure
+        from bc_lightning.models.latent import synthetic_frames_figure
 
         path = Path(self.output_dir or trainer.default_root_dir) / "synthetic_frames.png"
         was_training = pl_module.training

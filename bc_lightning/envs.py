@@ -294,25 +294,3 @@ class AtariVecEnv:
     def close(self) -> None:
         for e in self.envs:
             e.close()
-
-
-def make_vec_env(
-    game: str,
-    n_envs: int,
-    rules: EnvRules = PAPER_RULES,
-    *,
-    workers: int = 0,
-) -> LockstepEnv:
-    """The lockstep env that generation and evaluation use: in-process, or over worker processes.
-
-    ``workers=0`` plays all slots in this process. ``workers=W > 0`` spreads the slots over W
-    processes (see :class:`~bc_lightning.envs_workers.ParallelAtariVecEnv`), so that the
-    emulators use every core while the player's forward pass runs here. Both give the same
-    observations and results bit for bit; only the wall time differs.
-    """
-    workers = min(workers, n_envs)
-    if workers <= 0:
-        return AtariVecEnv(game, n_envs, rules)
-    from bc_lightning.envs_workers import ParallelAtariVecEnv
-
-    return ParallelAtariVecEnv(game, n_envs, rules, workers=workers)

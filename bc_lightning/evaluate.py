@@ -19,24 +19,10 @@ from bc_lightning.config_checks import check_evaluate, cli_errors, run_cli
 from bc_lightning.console import quiet_console, rerun_command
 from bc_lightning.paper import join_label, protocol_deviations
 from bc_lightning.recorded_paths import write_record_json
+from bc_lightning.data.dataset_builder import training_seeds
 from bc_lightning.utils import sha256_file
 
 log = logging.getLogger(__name__)
-
-
-def training_seeds(cfg: DictConfig, player) -> set[int]:
-    """Seeds of the configured training data: from its manifest when it exists, and the
-    protocol's derivation well beyond its count (datasets grow for Fig. 3)."""
-    from bc_lightning.data.dataset_builder import dataset_name
-    from bc_lightning.data.protocol import Protocol
-
-    protocol = Protocol.from_config(cfg.data.protocol)
-    seeds = {s.seed for s in protocol.specs(max(protocol.trajectories, 2000))}
-    manifest = Path(cfg.data.cache_root).expanduser() / dataset_name(cfg.game.name, player, protocol) / "manifest.json"
-    if manifest.is_file():
-        log.info("dataset (its episode seeds are kept out of the evaluation): %s", manifest.parent)
-        seeds |= {r["seed"] for r in json.loads(manifest.read_text())["trajectories"]}
-    return seeds
 
 
 def _kept_path(out_dir: Path, cname: str) -> Path:

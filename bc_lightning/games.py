@@ -38,13 +38,22 @@ def n_actions(game: str) -> int:
     return GAMES[check_game(game)]
 
 
+#: Each game's minimal action set, in action-id order, as ALE gives it (``get_action_meanings()``
+#: of the environment factory's env; tests/test_envs.py checks this table against the emulator).
+ACTION_LABELS: dict[str, tuple[str, ...]] = {
+    "BeamRider": ("NOOP", "FIRE", "UP", "RIGHT", "LEFT", "UPRIGHT", "UPLEFT", "RIGHTFIRE", "LEFTFIRE"),
+    "Breakout": ("NOOP", "FIRE", "RIGHT", "LEFT"),
+    "Enduro": ("NOOP", "FIRE", "RIGHT", "LEFT", "DOWN", "DOWNRIGHT", "DOWNLEFT", "RIGHTFIRE", "LEFTFIRE"),
+    "MsPacman": ("NOOP", "UP", "RIGHT", "LEFT", "DOWN", "UPRIGHT", "UPLEFT", "DOWNRIGHT", "DOWNLEFT"),
+    "Pong": ("NOOP", "FIRE", "RIGHT", "LEFT", "RIGHTFIRE", "LEFTFIRE"),
+    "Qbert": ("NOOP", "FIRE", "UP", "RIGHT", "LEFT", "DOWN"),
+    "Seaquest": ("NOOP", "FIRE", "UP", "RIGHT", "LEFT", "DOWN", "UPRIGHT", "UPLEFT", "DOWNRIGHT", "DOWNLEFT", "UPFIRE",
+                 "RIGHTFIRE", "LEFTFIRE", "DOWNFIRE", "UPRIGHTFIRE", "UPLEFTFIRE", "DOWNRIGHTFIRE", "DOWNLEFTFIRE"),
+    "SpaceInvaders": ("NOOP", "FIRE", "RIGHT", "LEFT", "RIGHTFIRE", "LEFTFIRE"),
+}
+
+
 def action_labels(game: str) -> list[str]:
     """The meanings of ``game``'s minimal action set, in action-id order, e.g. Breakout's
-    ``['NOOP', 'FIRE', 'RIGHT', 'LEFT']``, read from the emulator."""
-    from bc_lightning.envs import make_env
-
-    env = make_env(game)
-    try:
-        return list(env.unwrapped.get_action_meanings())
-    finally:
-        env.close()
+    ``['NOOP', 'FIRE', 'RIGHT', 'LEFT']`` (a table: no emulator is started)."""
+    return list(ACTION_LABELS[check_game(game)])

@@ -20,7 +20,7 @@ from common import Timer
 
 from bc_lightning.cpu_bf16 import cpu_has_bf16_units
 from bc_lightning.env_rules import PAPER_RULES
-from bc_lightning.envs import make_vec_env
+from bc_lightning.vector_env import make_vec_env
 from bc_lightning.models import MODELS
 
 

@@ -76,7 +76,7 @@ if missing:
 from bc_lightning.data.store import DatasetReader
 from bc_lightning.data.datamodule import StackDataset
 from bc_lightning.models import load_imitator
-from bc_lightning.synthesize import decode, action_groups
+from bc_lightning.models.latent import decode, action_groups
 from bc_lightning.games import action_labels
 model = load_imitator(os.environ["BC_CKPT"])
 reader = DatasetReader(os.environ["BC_DATASET"], verify="none")

@@ -11,7 +11,8 @@ from stable_baselines3.common.env_util import make_atari_env
 from stable_baselines3.common.vec_env import VecFrameStack
 
 from bc_lightning.env_rules import EnvRules
-from bc_lightning.envs import AtariVecEnv, make_env, make_vec_env
+from bc_lightning.envs import AtariVecEnv, make_env
+from bc_lightning.vector_env import make_vec_env
 from bc_lightning.games import GAMES, UnknownGameError, check_game
 
 
@@ -272,7 +273,7 @@ def test_a_kill_during_worker_start_up_leaves_nothing_behind():
     from pathlib import Path
 
     before = set(glob.glob("/dev/shm/bc_lightning_obs_*"))
-    code = ("from bc_lightning.envs import make_vec_env\nprint('starting', flush=True)\n"
+    code = ("from bc_lightning.vector_env import make_vec_env\nprint('starting', flush=True)\n"
             "make_vec_env('Breakout', 2, workers=2)\nprint('started', flush=True)\n")
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
     p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -331,3 +332,18 @@ def test_module_names_say_their_role():
     assert (package / "players" / "ppo_training.py").is_file() and (package / "data" / "dataset_builder.py").is_file()
     assert (package / "data" / "datamodule_factory.py").is_file()
     assert "def build_datamodule" not in (package / "train.py").read_text()
+
+
+def test_the_action_label_table_is_what_the_emulator_says():
+    """games.ACTION_LABELS is a table (no emulator per call); it must equal ALE's own meanings."""
+    from bc_lightning.envs import make_env
+    from bc_lightning.games import ACTION_LABELS, GAMES, action_labels
+
+    assert set(ACTION_LABELS) == set(GAMES)
+    for game in GAMES:
+        env = make_env(game)
+        try:
+            assert action_labels(game) == list(env.unwrapped.get_action_meanings()), game
+        finally:
+            env.close()
+        assert len(ACTION_LABELS[game]) == GAMES[game], game

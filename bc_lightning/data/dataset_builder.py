@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import errno
 import fcntl
+import json
 import logging
 import os
 import time
@@ -12,6 +13,7 @@ from pathlib import Path
 
 import ale_py
 import numpy as np
+from omegaconf import DictConfig
 
 from bc_lightning.data.protocol import Protocol
 from bc_lightning.data.store import (
@@ -24,7 +26,7 @@ from bc_lightning.data.store import (
     traj_paths,
     write_trajectory,
 )
-from bc_lightning.envs import make_vec_env
+from bc_lightning.vector_env import make_vec_env
 from bc_lightning.games import check_game, n_actions
 from bc_lightning.players.player_interface import Player, check_player_fits
 from bc_lightning.progress import progress
@@ -212,3 +214,15 @@ def _info(records: list[dict], root: Path, steps: int, wall: float, generated: b
         "steps_per_s": round(steps / wall, 1) if wall > 0 else None,
         "disk_bytes": int(disk),
     }
+
+
+def training_seeds(cfg: DictConfig, player) -> set[int]:
+    """Seeds of the configured training data: from its manifest when it exists, and the
+    protocol's derivation well beyond its count (datasets grow for Fig. 3)."""
+    protocol = Protocol.from_config(cfg.data.protocol)
+    seeds = {s.seed for s in protocol.specs(max(protocol.trajectories, 2000))}
+    manifest = Path(cfg.data.cache_root).expanduser() / dataset_name(cfg.game.name, player, protocol) / "manifest.json"
+    if manifest.is_file():
+        log.info("dataset (its episode seeds are kept out of the evaluation): %s", manifest.parent)
+        seeds |= {r["seed"] for r in json.loads(manifest.read_text())["trajectories"]}
+    return seeds

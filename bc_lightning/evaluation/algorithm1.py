@@ -24,7 +24,7 @@ import torch
 
 from bc_lightning.data.protocol import Protocol
 from bc_lightning.env_rules import PAPER_RULES
-from bc_lightning.envs import make_vec_env
+from bc_lightning.vector_env import make_vec_env
 from bc_lightning.games import n_actions
 from bc_lightning.players.player_interface import Player, check_player_fits
 from bc_lightning.players.score import entropy_bits

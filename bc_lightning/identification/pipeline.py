@@ -1,7 +1,7 @@
 """The identification pipeline behind ``python -m bc_lightning.identify``.
 
 1. Each of the K players gets the training app's dataset (the data cache is reused) and one clone,
-   trained by :func:`bc_lightning.train.train` with that player (clone k with seed ``seed + k``).
+   trained by :func:`bc_lightning.training.train` with that player (clone k with seed ``seed + k``).
 2. Each clone's temperature is fitted on its own validation split.
 3. Each player plays held-out trajectories (``eval.heldout``; player k from seed ``seed + k``),
    stored like any dataset and checked disjoint from every player's training seeds.
@@ -73,7 +73,7 @@ def heldout_protocol(cfg: DictConfig, k: int) -> Protocol:
 
 
 def _train_or_reuse(ccfg: DictConfig, entry: RosterEntry, player) -> dict:
-    from bc_lightning.train import train
+    from bc_lightning.training import train
 
     res_p = Path(ccfg.paths.output_dir) / "results.json"
     if res_p.is_file():
@@ -135,7 +135,7 @@ def run_identification(cfg: DictConfig) -> dict:
 
     from bc_lightning.data.datamodule import StackDataset
     from bc_lightning.data.dataset_builder import ensure_dataset
-    from bc_lightning.evaluate import training_seeds
+    from bc_lightning.data.dataset_builder import training_seeds
     from bc_lightning.evaluation.algorithm1 import Condition, check_seeds, evaluate
     from bc_lightning.games import check_game, n_actions
     from bc_lightning.identification import identify_outputs
@@ -340,7 +340,7 @@ def train_pooled_vae(cfg: DictConfig, ccfgs: list[DictConfig], players: list, ou
 
     from bc_lightning.data.datamodule_factory import build_datamodule
     from bc_lightning.identification.pooled import PooledDataModule
-    from bc_lightning.train import fit
+    from bc_lightning.training import fit
 
     run = out_dir / "pooled_vae"
     best = run / "pooled.json"

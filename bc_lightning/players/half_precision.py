@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from bc_lightning.data.protocol import Protocol
-from bc_lightning.envs import make_vec_env
+from bc_lightning.vector_env import make_vec_env
 from bc_lightning.players.player_interface import Player
 from bc_lightning.players.sb3_zip import load_weights
 from bc_lightning.rollout import rollout
