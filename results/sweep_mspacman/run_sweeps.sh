@@ -3,7 +3,8 @@
 #
 #   results/sweep_mspacman/run_sweeps.sh          # both lanes, then the comparison page
 #
-#   lane A: hparams_search=mspacman_combined (12 points), then mspacman_cnn (12 points)
+#   lane A: hparams_search=mspacman_cnn (12 points, about 2 min each: one sweep finishes early),
+#           then mspacman_combined (12 points)
 #   lane B: hparams_search=mspacman_separate (12 points: the VAE, by validation reconstruction loss),
 #           then mspacman_separate_predictor (12 points, on the VAE that won step 1)
 # Each sweep runs in its fixed folder multirun/sweep_mspacman/<sweep>, one torch thread, with the
@@ -34,7 +35,7 @@ best = (min if sys.argv[3] == "min" else max)(rows, key=lambda r: float(r[sys.ar
 print(" ".join(o for o in best["overrides"].split() if o.startswith("model.vae_")))
 PY
 }
-lane_a() { sweep mspacman_combined; sweep mspacman_cnn; }
+lane_a() { sweep mspacman_cnn; sweep mspacman_combined; }
 lane_b() {
   sweep mspacman_separate
   # shellcheck disable=SC2046
