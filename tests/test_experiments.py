@@ -339,3 +339,16 @@ def test_a_notebook_says_what_it_is_missing_in_its_first_code_cell(nb, says, tmp
         NotebookClient(book, timeout=120, kernel_name="python3", resources={"metadata": {"path": str(REPO)}}).execute()
     code = [c for c in book.cells if c.cell_type == "code"]
     assert code[0].outputs and all(not c.outputs for c in code[1:]), "it stops in the first code cell"
+
+
+@pytest.mark.parametrize("sweep", ["mspacman_combined", "mspacman_cnn", "mspacman_separate", "mspacman_separate_predictor"])
+def test_a_sweep_cpu_folder_is_fixed_and_resolves_before_hydra_starts(sweep):
+    """budget=sweep_cpu's sweep folder resolves without HydraConfig: Hydra's basic sweeper reads it
+    before HydraConfig is set (a ${hydra:...} interpolation there stopped every sweep at once)."""
+    from hydra import compose, initialize_config_dir
+
+    from bc_lightning import conf_dir
+
+    with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+        cfg = compose("train", overrides=[f"hparams_search={sweep}", "budget=sweep_cpu"], return_hydra_config=True)
+    assert cfg.hydra.sweep.dir == f"multirun/sweep_mspacman/{sweep}"

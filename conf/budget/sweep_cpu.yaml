@@ -23,4 +23,6 @@ callbacks:
   synthetic_frames: null
 hydra:
   sweep:
-    dir: multirun/sweep_mspacman/${hydra:runtime.choices.hparams_search}
+    # Named by the sweep (each hparams_search sets sweep_name): Hydra's own ${hydra:runtime.choices...}
+    # does not resolve here, where the basic sweeper reads the folder before HydraConfig is set.
+    dir: multirun/sweep_mspacman/${sweep_name}

@@ -4,6 +4,7 @@ defaults:
   - override /game: MsPacman
   - override /model: cnn
 
+sweep_name: mspacman_cnn   # budget=sweep_cpu's fixed sweep folder: multirun/sweep_mspacman/<sweep_name>
 optimized_metric: val/acc
 optimized_mode: max
 

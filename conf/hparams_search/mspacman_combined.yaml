@@ -6,6 +6,7 @@ defaults:
   - override /game: MsPacman
   - override /model: combined
 
+sweep_name: mspacman_combined   # budget=sweep_cpu's fixed sweep folder: multirun/sweep_mspacman/<sweep_name>
 optimized_metric: val/acc
 optimized_mode: max
 

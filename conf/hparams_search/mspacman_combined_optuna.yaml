@@ -6,6 +6,7 @@ defaults:
   - override /model: combined
   - override /hydra/sweeper: optuna
 
+sweep_name: mspacman_combined_optuna   # budget=sweep_cpu's fixed sweep folder: multirun/sweep_mspacman/<sweep_name>
 optimized_metric: val/acc
 optimized_mode: max
 

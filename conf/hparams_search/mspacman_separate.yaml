@@ -7,6 +7,7 @@ defaults:
   - override /game: MsPacman
   - override /model: separate
 
+sweep_name: mspacman_separate   # budget=sweep_cpu's fixed sweep folder: multirun/sweep_mspacman/<sweep_name>
 optimized_metric: val/loss_recon
 optimized_mode: min
 model:
