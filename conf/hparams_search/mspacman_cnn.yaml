@@ -1,5 +1,5 @@
 # @package _global_
-# python -m bc_lightning.train hparams_search=mspacman_cnn player=file player.path=<MsPacman zip>
+# python -m bc_lightning.train hparams_search=mspacman_cnn   # the embedded MsPacman player (player=file player.path=<zip> for another)
 defaults:
   - override /game: MsPacman
   - override /model: cnn

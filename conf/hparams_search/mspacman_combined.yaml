@@ -1,6 +1,6 @@
 # @package _global_
 # The paper's tuning of the Combined VAE on MsPacman (Table II came from this):
-#   python -m bc_lightning.train hparams_search=mspacman_combined player=file player.path=<MsPacman zip>
+#   python -m bc_lightning.train hparams_search=mspacman_combined   # the embedded MsPacman player (player=file player.path=<zip> for another)
 # A grid with Hydra's basic sweeper; hparams_search=mspacman_combined_optuna uses Optuna instead.
 defaults:
   - override /game: MsPacman

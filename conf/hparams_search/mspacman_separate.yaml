@@ -1,6 +1,6 @@
 # @package _global_
 # Separate VAE, step 1 of 2: tune the VAE by validation reconstruction loss.
-#   python -m bc_lightning.train hparams_search=mspacman_separate player=file player.path=<MsPacman zip>
+#   python -m bc_lightning.train hparams_search=mspacman_separate   # the embedded MsPacman player (player=file player.path=<zip> for another)
 # Step 2 (hparams_search=mspacman_separate_predictor) tunes the predictor on the chosen VAE.
 # The predictor stage is cut to one epoch here: it does not change the VAE's reconstruction.
 defaults:
