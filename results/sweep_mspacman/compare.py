@@ -57,11 +57,23 @@ def wall_times() -> dict[str, float]:
     return out
 
 
+def _finished_points(name: str) -> int:
+    """Points of ``name`` that finished, here (multirun/) or kept in the repository (in_progress/)."""
+    root = HERE.parents[1]
+    jobs = {p.parent.name for d in (root / "multirun" / "sweep_mspacman", root / "in_progress" / "sweep_mspacman")
+            for p in (d / name).glob("*/results.json")}
+    return len(jobs)
+
+
 def sweep_section(name: str, walls: dict[str, float]) -> list[str]:
     model, metric, mode = SWEEPS[name]
     p = HERE / f"{name}.csv"
     if not p.is_file():
-        return [f"## {name}", "", "Not run yet.", ""]
+        done = _finished_points(name)
+        if not done:
+            return [f"## {name}", "", "Not run yet.", ""]
+        return [f"## {name}", "", f"Unfinished: {done} of its 12 points have run (kept in `in_progress/sweep_mspacman/` "
+                "when a session stopped); the summary is written when the last one has.", ""]
     rows = list(csv.DictReader(p.open()))
     ok = [r for r in rows if r["status"] == "ok" and _value(r, metric) is not None]
     failed = len(rows) - len(ok)
