@@ -13,24 +13,21 @@ score with sticky actions, and the action distribution.
 from __future__ import annotations
 
 import argparse
-import io
 import json
 import logging
 import re
 import time
-import zipfile
 from pathlib import Path
 
 import torch
 import yaml
 
 from bc_lightning.games import check_game
-from bc_lightning.players.half_precision import fp16_check, halve_weights
+from bc_lightning.players.half_precision import fp16_check, halve_weights, rewrite_policy
 from bc_lightning.players.loader import load_player
 from bc_lightning.players.sources import embedded_path
 from bc_lightning.players.ppo_training import (ALGORITHM_NAMES, checkpoint_path, checkpoint_steps, evaluate_card,
                                                list_checkpoints, read_history)
-from bc_lightning.players.sb3_zip import load_weights
 
 log = logging.getLogger(__name__)
 
@@ -143,7 +140,6 @@ def run_card(run: Path, game: str, steps: int | None) -> tuple[Path, dict]:
         raise SystemExit(f"No checkpoint of {steps} steps in {run}/checkpoints; it has {have}.")
     card["training_curve"] = [p for p in card["training_curve"] if p[0] <= steps]
     wall, how = snapshot_wall_time(history, steps, src)
-    import torch
 
     card.update(steps=steps, wall_time_s=round(wall, 1), wall_time_note=how, torch=torch.__version__,
                 snapshot_of=f"checkpoint {src.name} of a run scheduled for {int(cfg['steps']):,} steps "
@@ -157,20 +153,14 @@ def playing_copy(src: Path, dst: Path) -> int:
     """Copy the SB3 zip ``src`` to ``dst`` with only what a greedy player uses: no optimizer state,
     and for a value-based player no target network (``*_target.*``). Returns the tensors dropped."""
     dropped = 0
-    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
-        for item in zin.infolist():
-            if item.filename == "policy.optimizer.pth":
-                continue
-            blob = zin.read(item.filename)
-            if item.filename == "policy.pth":
-                state = load_weights(blob, "policy.pth", src)
-                keep = {k: v for k, v in state.items() if "_target." not in k}
-                dropped = len(state) - len(keep)
-                if dropped:
-                    buf = io.BytesIO()
-                    torch.save(keep, buf)
-                    blob = buf.getvalue()
-            zout.writestr(item, blob)
+
+    def drop_target(state: dict) -> dict:
+        nonlocal dropped
+        keep = {k: v for k, v in state.items() if "_target." not in k}
+        dropped = len(state) - len(keep)
+        return keep
+
+    rewrite_policy(src, dst, drop_target)
     return dropped
 
 

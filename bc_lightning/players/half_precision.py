@@ -17,6 +17,7 @@ selected the same action at every one of those observations.
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Callable
 import io
 import zipfile
 from pathlib import Path
@@ -35,36 +36,44 @@ MIN_OBSERVATIONS = 10_000
 KEEP_FP32_BELOW = 65_536
 
 
-def halve_weights(src: Path, dst: Path) -> int:
-    """Copy the SB3 zip ``src`` to ``dst`` with its float32 weights stored as float16 (but for
-    tensors under :data:`KEEP_FP32_BELOW` weights) and without its optimizer state. Returns the
-    number of tensors converted."""
-    converted = 0
+def rewrite_policy(src: Path, dst: Path, transform: Callable[[dict], dict]) -> None:
+    """Copy the SB3 zip ``src`` to ``dst`` without its optimizer state, with ``policy.pth``'s state
+    dict replaced by ``transform(state)`` (the one copier of player zips: fp16, no target network)."""
     with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
         for item in zin.infolist():
             if item.filename == "policy.optimizer.pth":
                 continue
             blob = zin.read(item.filename)
             if item.filename == "policy.pth":
-                state = load_weights(blob, "policy.pth", Path(src))
-                # PPO's shared extractor appears under three prefixes with one storage; keep
-                # them shared, or the file would hold three copies.
-                halves: dict[tuple[int, int], torch.Tensor] = {}
-                half = {}
-                for k, v in state.items():
-                    # Small tensors (biases, the action and value heads) stay float32: they are
-                    # nothing to the size, and rounding them is where near-ties flip most easily.
-                    if v.dtype == torch.float32 and v.numel() >= KEEP_FP32_BELOW:
-                        key = (v.untyped_storage().data_ptr(), v.storage_offset())
-                        if key not in halves:
-                            halves[key], converted = v.half(), converted + 1
-                        v = halves[key]
-                    half[k] = v
                 buf = io.BytesIO()
-                torch.save(half, buf)
+                torch.save(transform(load_weights(blob, "policy.pth", Path(src))), buf)
                 blob = buf.getvalue()
             zout.writestr(item, blob)
-    return converted
+
+
+def halve_weights(src: Path, dst: Path) -> int:
+    """Copy the SB3 zip ``src`` to ``dst`` with its float32 weights stored as float16 (but for
+    tensors under :data:`KEEP_FP32_BELOW` weights) and without its optimizer state. Returns the
+    number of tensors converted."""
+    # PPO's shared extractor appears under three prefixes with one storage; keep them shared, or
+    # the file would hold three copies.
+    halves: dict[tuple[int, int], torch.Tensor] = {}
+
+    def halve(state: dict) -> dict:
+        half = {}
+        for k, v in state.items():
+            # Small tensors (biases, the action and value heads) stay float32: they are nothing
+            # to the size, and rounding them is where near-ties flip most easily.
+            if v.dtype == torch.float32 and v.numel() >= KEEP_FP32_BELOW:
+                key = (v.untyped_storage().data_ptr(), v.storage_offset())
+                if key not in halves:
+                    halves[key] = v.half()
+                v = halves[key]
+            half[k] = v
+        return half
+
+    rewrite_policy(src, dst, halve)
+    return len(halves)
 
 
 def weights_dtype(path: Path) -> str:
