@@ -380,6 +380,16 @@ def check_generate(cfg: DictConfig) -> None:
     check_int(cfg, "trajectories", 1, none_ok=True, hint=" (default: data.protocol.trajectories)")
 
 
+def _imitator_path(cfg: DictConfig, spec) -> str:
+    """The file an imitator setting names: a path, or ``embedded`` for the game's shipped one."""
+    from bc_lightning.models.shipped import resolve_imitator_path
+
+    try:
+        return resolve_imitator_path(str(spec), str(cfg.game.name))
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+
+
 def check_evaluate(cfg: DictConfig) -> None:
     check_game_cfg(cfg)
     check_player_cfg(cfg)
@@ -390,8 +400,9 @@ def check_evaluate(cfg: DictConfig) -> None:
     if not ckpts:
         raise ConfigError("checkpoints=[] is empty: give the imitators to evaluate, checkpoints=[path/a.ckpt,path/b.ckpt].")
     for p in ckpts:
-        if why := not_a_file(str(p)):
-            raise ConfigError(f"checkpoints: {str(p)!r} {why}. Give existing .ckpt files.")
+        if why := not_a_file(_imitator_path(cfg, p)):
+            raise ConfigError(f"checkpoints: {str(p)!r} {why}. Give existing .ckpt files (or embedded, "
+                              "the imitator shipped for the game).")
     names = list(_get(cfg, "conditions") or [])
     if not names:
         raise ConfigError("conditions=[] is empty: choose from conditions=[interpolatory,extrapolatory].")
@@ -407,8 +418,9 @@ def check_evaluate(cfg: DictConfig) -> None:
 def check_synthesize(cfg: DictConfig) -> None:
     check_game_cfg(cfg)
     ckpt = _get(cfg, "ckpt")
-    if why := not_a_file(str(ckpt)):
-        raise ConfigError(f"ckpt={ckpt!r} is invalid: {why}. Give a combined or separate checkpoint, ckpt=<path>.")
+    if why := not_a_file(_imitator_path(cfg, ckpt)):
+        raise ConfigError(f"ckpt={ckpt!r} is invalid: {why}. Give a combined or separate checkpoint, ckpt=<path> "
+                          "(or ckpt=embedded, the imitator shipped for the game).")
     check_choice(cfg, "prior", ("empirical", "standard"))
     check_int(cfg, "samples", 1)
     check_int(cfg, "top_k", 1)

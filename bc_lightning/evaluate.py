@@ -84,12 +84,14 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
     )
     from bc_lightning.games import action_labels, check_game, n_actions
     from bc_lightning.models import checkpoint_provenance, load_imitator
+    from bc_lightning.models.shipped import resolve_imitator_path
     from bc_lightning.players import player_record
 
     game = check_game(cfg.game.name)
     log.info("run folder: %s", cfg.paths.output_dir)
     imitators, paths, prov = {}, {}, {}
-    for p in [os.path.abspath(os.path.expanduser(str(c))) for c in cfg.checkpoints]:  # all checked before play
+    given = [resolve_imitator_path(str(c), game) for c in cfg.checkpoints]
+    for p in [os.path.abspath(os.path.expanduser(c)) for c in given]:  # all checked before play
         m = load_imitator(p, game=game, n_actions=n_actions(game))
         name = str(m.hparams.get("model_name"))
         k = 2

@@ -64,16 +64,38 @@ def with_training_data(cfg: DictConfig) -> DictConfig:
     return cfg
 
 
+def empirical_prior(cfg: DictConfig, model) -> tuple[np.ndarray, np.ndarray, int]:
+    """(mean (d,), covariance (d, d), samples encoded) of the latent means of the training data.
+
+    A shipped imitator's card holds them, fitted on all of its training set: no data is needed.
+    Otherwise they are fitted here on the data of the checkpoint's run (:func:`with_training_data`).
+    """
+    from hydra.utils import instantiate
+
+    from bc_lightning.data.datamodule_factory import build_datamodule
+    from bc_lightning.models.shipped import is_shipped_weights, shipped_card
+
+    prior = shipped_card(cfg.ckpt).get("latent_prior") if is_shipped_weights(cfg.ckpt) else None
+    if prior:
+        log.info("empirical prior from the shipped card (%d training samples encoded)", prior["samples"])
+        return np.asarray(prior["mean"]), np.asarray(prior["cov"]), int(prior["samples"])
+    cfg = with_training_data(cfg)
+    dm, _ = build_datamodule(cfg, instantiate(cfg.player))
+    zm = latent_means(model, dm.train_dataloader(), cfg.max_encode)
+    return zm.mean(0), np.cov(zm, rowvar=False), len(zm)
+
+
 def synthesize(cfg: DictConfig) -> dict:
     check_synthesize(cfg)  # every value, before any heavy import or expensive work
-    from hydra.utils import instantiate
     from torch.utils.tensorboard import SummaryWriter
 
     from bc_lightning.games import action_labels, check_game, n_actions
     from bc_lightning.models import load_imitator
-    from bc_lightning.data.datamodule_factory import build_datamodule
+    from bc_lightning.models.shipped import resolve_imitator_path
 
     game = check_game(cfg.game.name)
+    cfg = cfg.copy()
+    cfg.ckpt = resolve_imitator_path(str(cfg.ckpt), game)
     model = load_imitator(cfg.ckpt, game=game, n_actions=n_actions(game))
     if not hasattr(model, "decoder"):
         raise ValueError(f"{cfg.ckpt} is a {model.hparams.get('model_name')} imitator; synthetic frames need a "
@@ -83,13 +105,9 @@ def synthesize(cfg: DictConfig) -> dict:
     rng = np.random.default_rng(cfg.seed)
     d = model.hparams["latent_dim"]
     if cfg.prior == "empirical":
-        cfg = with_training_data(cfg)
-        player = instantiate(cfg.player)
-        dm, _ = build_datamodule(cfg, player)
-        zm = latent_means(model, dm.train_dataloader(), cfg.max_encode)
-        mu, sigma = zm.mean(0), np.cov(zm, rowvar=False)
+        mu, sigma, encoded = empirical_prior(cfg, model)
     elif cfg.prior == "standard":
-        mu, sigma, zm = np.zeros(d), np.eye(d), np.zeros((0, d))
+        mu, sigma, encoded = np.zeros(d), np.eye(d), 0
     else:
         raise ValueError(f"prior must be 'empirical' or 'standard', got {cfg.prior!r}")
     z = rng.multivariate_normal(mu, sigma, size=int(cfg.samples), method="cholesky" if cfg.prior == "standard" else "eigh")
@@ -98,7 +116,7 @@ def synthesize(cfg: DictConfig) -> dict:
     groups = action_groups(meanings)
     tb = SummaryWriter(str(out / "tensorboard"))
     summary = {"game": game, "ckpt": str(cfg.ckpt), "prior": cfg.prior, "samples": int(cfg.samples),
-               "encoded": len(zm), "groups": {}, "predicted_action_share": {}}
+               "encoded": encoded, "groups": {}, "predicted_action_share": {}}
     pred = probs.argmax(1)
     for a, m in enumerate(meanings):
         summary["predicted_action_share"][m] = float((pred == a).mean())

@@ -64,29 +64,38 @@ print(f"repeated (sticky) steps: {rep.mean():.1%}; mean raw return {np.mean([r['
     "02_latent_space.ipynb": [
         ("md", "# 02 · The latent space of a Combined VAE\n\nSynthetic stacks sampled from N(μ, Σ) of the training "
                "set's latent means, a traversal, and the predicted action over the first two principal components. "
-               "Set `BC_CKPT` to a combined checkpoint and `BC_DATASET` to its dataset."),
+               "By default the imitator shipped with the package (MsPacman's Combined VAE of the committed Table III "
+               "row), whose card holds μ and Σ. Or set `BC_CKPT` to a combined checkpoint and `BC_DATASET` to its dataset."),
         ("code", SETUP + '''
+from bc_lightning.models.shipped import is_shipped_weights, shipped_card, shipped_imitators
 # What this notebook needs, said here if it is missing:
-missing = [v for v in ("BC_CKPT", "BC_DATASET") if not os.environ.get(v)]
-if missing:
-    raise RuntimeError("Set " + " and ".join(missing) + ": BC_CKPT=<a Combined VAE checkpoint> and "
-                       "BC_DATASET=<the dataset it trained on>. `python -m bc_lightning.train experiment=quick` "
-                       "makes both: its results.json names them (checkpoints.last, dataset.dir).")'''),
+ckpt = os.environ.get("BC_CKPT") or str(shipped_imitators()["MsPacman-combined"])
+dataset = os.environ.get("BC_DATASET")
+prior = None if dataset else (shipped_card(ckpt).get("latent_prior") if is_shipped_weights(ckpt) else None)
+if not dataset and not prior:
+    raise RuntimeError(f"Set BC_DATASET=<the dataset {ckpt} trained on> (or unset BC_CKPT for the shipped imitator). "
+                       "`python -m bc_lightning.train experiment=quick` makes a checkpoint and its dataset: its "
+                       "results.json names them (checkpoints.last, dataset.dir).")
+print("imitator:", ckpt, "| prior:", "fitted on " + dataset if dataset else f"its card's ({prior['samples']} training samples)")'''),
         ("code", '''import torch
 from bc_lightning.data.store import DatasetReader
 from bc_lightning.data.datamodule import StackDataset
 from bc_lightning.models import load_imitator
 from bc_lightning.models.latent import decode, action_groups
 from bc_lightning.games import action_labels
-model = load_imitator(os.environ["BC_CKPT"])
-reader = DatasetReader(os.environ["BC_DATASET"], verify="none")
-ds = StackDataset(reader, list(range(len(reader))))
-idx = np.random.default_rng(0).permutation(len(ds))[:2000]
-with torch.no_grad():
-    zm = model.encoder(model.scale(ds[idx][0]))[0].double().numpy()
-mu, sigma = zm.mean(0), np.cov(zm, rowvar=False)
-labels = action_labels(reader.game)
-print(len(zm), "latent means;", "groups:", action_groups(labels))'''),
+model = load_imitator(ckpt)
+labels = action_labels(model.hparams["game"])
+zm = None  # the training set's latent means, when the dataset is at hand
+if dataset:
+    reader = DatasetReader(dataset, verify="none")
+    ds = StackDataset(reader, list(range(len(reader))))
+    idx = np.random.default_rng(0).permutation(len(ds))[:2000]
+    with torch.no_grad():
+        zm = model.encoder(model.scale(ds[idx][0]))[0].double().numpy()
+    mu, sigma = zm.mean(0), np.cov(zm, rowvar=False)
+else:
+    mu, sigma = np.asarray(prior["mean"]), np.asarray(prior["cov"])
+print(model.hparams["game"], "| groups:", action_groups(labels))'''),
         ("code", '''z = np.random.default_rng(1).multivariate_normal(mu, sigma, size=500, method="eigh")
 frames, probs = decode(model, z)
 fig, axes = plt.subplots(2, 6, figsize=(14, 5))
@@ -106,7 +115,8 @@ zg = mu + (A.ravel()[:, None] * s[0]) * pcs[:, 0] + (B.ravel()[:, None] * s[1]) 
 _, pg = decode(model, zg)
 plt.figure(figsize=(6, 5)); plt.imshow(pg.argmax(1).reshape(A.shape), origin="lower", extent=[-3, 3, -3, 3], cmap="tab10", vmin=0, vmax=9)
 cb = plt.colorbar(ticks=range(len(labels))); cb.ax.set_yticklabels(labels)
-proj = (zm - mu) @ pcs / s; plt.scatter(proj[:, 0], proj[:, 1], s=2, c="k", alpha=0.3)
+if zm is not None:
+    proj = (zm - mu) @ pcs / s; plt.scatter(proj[:, 0], proj[:, 1], s=2, c="k", alpha=0.3)
 plt.xlabel("PC 1 (σ)"); plt.ylabel("PC 2 (σ)"); plt.title("predicted action over two principal components"); plt.show()'''),
     ],
     "03_results.ipynb": [

@@ -7,7 +7,7 @@
 What they read (environment variables, each with a default):
     BC_CACHE     the cache (default ~/.cache/bc_lightning)                    01
     BC_DATASET   a dataset folder (01: default the newest in the cache)        01, 02
-    BC_CKPT      a Combined VAE checkpoint, trained on BC_DATASET              02 (required)
+    BC_CKPT      a Combined VAE checkpoint, trained on BC_DATASET (02: default the shipped MsPacman one, no dataset needed)   02
     BC_RESULTS   a results folder (default results/), BC_FIG3 its fig3.csv    03
     BC_IDENTIFY  an identify run folder (default the newest, else results/identify_breakout)   04
 A notebook whose input is missing says so in its first code cell, and this exits non-zero.

@@ -97,6 +97,9 @@ CATALOGUE = [
     ("train", ["ckpt_path={dir}"], "is a folder, not a file"),
     ("evaluate", ["checkpoints=[{dir}]"], "is a folder, not a file"),
     ("synthesize", ["ckpt={dir}"], "is a folder, not a file"),
+    # The shipped imitator is MsPacman's: another game's embedded says which ones ship.
+    ("synthesize", ["ckpt=embedded"], "no imitator for Breakout ships with the package; shipped: game=MsPacman"),
+    ("evaluate", ["checkpoints=[embedded:cnn]", "game=MsPacman"], "no imitator for MsPacman of model cnn"),
     ("train", ["player=file", "player.path={ckpt}"], "is a PyTorch checkpoint"),
     # A path the system refuses names the setting it came from.
     ("generate", ["paths.cache_dir=/proc/no-such-cache"], "(from paths.cache_dir=/proc/no-such-cache)"),

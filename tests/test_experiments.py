@@ -299,6 +299,20 @@ def test_notebook_executes(nb, quick_run, cache, monkeypatch):  # noqa: F811
     NotebookClient(book, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(REPO)}}).execute()
 
 
+def test_latent_notebook_runs_on_the_shipped_imitator_without_any_setting(monkeypatch):
+    """Nothing set: 02 uses the shipped MsPacman Combined VAE and its card's prior, no dataset."""
+    import nbformat
+    from nbclient import NotebookClient
+
+    for v in ("BC_DATASET", "BC_CKPT"):
+        monkeypatch.delenv(v, raising=False)
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+    book = nbformat.read(REPO / "notebooks" / "02_latent_space.ipynb", as_version=4)
+    NotebookClient(book, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(REPO)}}).execute()
+    first = "".join(o.get("text", "") for o in book.cells[1].outputs)
+    assert "MsPacman-combined.npz" in first and "its card's (8248 training samples)" in first
+
+
 def test_synthesize_fits_the_prior_on_the_checkpoints_own_training_data(quick_run, cache, tmp_path, monkeypatch):  # noqa: F811
     """No data overrides: the data and cache come from the run folder the checkpoint sits in."""
     from omegaconf import OmegaConf
@@ -324,14 +338,17 @@ def test_synthesize_fits_the_prior_on_the_checkpoints_own_training_data(quick_ru
     assert s["encoded"] == res["dataset"]["train_samples"]
 
 
-@pytest.mark.parametrize(("nb", "says"), [("01_dataset.ipynb", "No dataset under"), ("02_latent_space.ipynb", "Set BC_CKPT")])
+@pytest.mark.parametrize(("nb", "says"), [("01_dataset.ipynb", "No dataset under"), ("02_latent_space.ipynb", "Set BC_DATASET")])
 def test_a_notebook_says_what_it_is_missing_in_its_first_code_cell(nb, says, tmp_path, monkeypatch):
+    """01 without a dataset; 02 with a checkpoint of the user's but not its dataset."""
     import nbformat
     from nbclient import NotebookClient
     from nbclient.exceptions import CellExecutionError
 
     for v in ("BC_DATASET", "BC_CKPT"):
         monkeypatch.delenv(v, raising=False)
+    if nb == "02_latent_space.ipynb":
+        monkeypatch.setenv("BC_CKPT", str(tmp_path / "mine.ckpt"))
     monkeypatch.setenv("BC_CACHE", str(tmp_path / "empty-cache"))
     monkeypatch.setenv("MPLBACKEND", "Agg")
     book = nbformat.read(REPO / "notebooks" / nb, as_version=4)

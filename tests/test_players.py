@@ -123,10 +123,15 @@ def test_entropy_bits_of_one_action_is_plus_zero():
     assert entropy_bits(np.array([1, 1, 2])) == pytest.approx(1.5)
 
 
-def test_embedded_players_fit_the_package_budget():
-    """All embedded players together stay within 64 MB (fp16 where it changes no action)."""
-    total = sum(p.stat().st_size for p in EMBEDDED_DIR.iterdir())
-    assert total <= 64 * 2**20, f"{total / 2**20:.1f} MiB"
+def test_embedded_files_fit_the_package_budget():
+    """The embedded players stay within 64 MiB (fp16 where it changes no action), and with the
+    shipped imitators (bc_lightning/models/embedded) the package's files within 68 MiB."""
+    from bc_lightning.models.shipped import EMBEDDED_IMITATORS_DIR
+
+    players = sum(p.stat().st_size for p in EMBEDDED_DIR.iterdir())
+    imitators = sum(p.stat().st_size for p in EMBEDDED_IMITATORS_DIR.iterdir())
+    assert players <= 64 * 2**20, f"players {players / 2**20:.1f} MiB"
+    assert players + imitators <= 68 * 2**20, f"players and imitators {(players + imitators) / 2**20:.1f} MiB"
 
 
 def test_halving_keeps_shared_weights_shared_and_actions(tmp_path):

@@ -19,6 +19,7 @@ from bc_lightning.models.imitator_module import ImitatorModule
 from bc_lightning.models.cnn import CNNImitator
 from bc_lightning.models.combined import CombinedVAE
 from bc_lightning.models.separate import SeparateVAE, StageCheckpoint
+from bc_lightning.models.shipped import is_shipped_weights, read_shipped_weights, shipped_card
 
 log = logging.getLogger(__name__)
 
@@ -43,14 +44,18 @@ def load_imitator(
     n_actions: int | None = None,
     map_location: str | torch.device = "cpu",
 ) -> ImitatorModule:
-    """Load an imitator checkpoint of any of the three kinds, in eval mode.
+    """Load an imitator of any of the three kinds, in eval mode, from a Lightning checkpoint or a
+    shipped ``.npz`` (:mod:`~bc_lightning.models.shipped`: float16 weights, no pickle).
 
     The class comes from the checkpoint's ``model_name`` hparam. When ``game`` or ``n_actions``
     are given they must match the checkpoint's, else ValueError names both sides.
     """
     path = Path(path)
-    ckpt = load_checkpoint(path)  # weights only; a checkpoint that carries code is refused
-    hp = ckpt.get("hyper_parameters")
+    if is_shipped_weights(path):
+        hp, state = read_shipped_weights(path)
+    else:
+        state = None
+        hp = load_checkpoint(path).get("hyper_parameters")  # weights only; one that carries code is refused
     if not hp or "model_name" not in hp:
         raise ValueError(f"checkpoint {path} has no imitator hyper_parameters (model_name missing)")
     cls = get_model_class(hp["model_name"])
@@ -64,7 +69,12 @@ def load_imitator(
             f"checkpoint {path} is a {hp['model_name']} imitator for {hp.get('game')} with "
             f"{hp.get('n_actions')} actions, but {' and '.join(asked)} was asked for"
         )
-    model = cls.load_from_checkpoint(path, map_location=map_location, weights_only=True)
+    if state is None:
+        model = cls.load_from_checkpoint(path, map_location=map_location, weights_only=True)
+    else:  # float16 storage; load_state_dict copies into the float32 parameters
+        model = cls(**{k: v for k, v in hp.items() if k != "model_name"})
+        model.load_state_dict(state)
+        model.to(map_location)
     model.eval()
     log.info("Loaded %s imitator for %s from %s", hp["model_name"], hp.get("game"), path)
     return model
@@ -79,6 +89,10 @@ def checkpoint_provenance(path: str | Path) -> dict:
     epoch), ``unknown`` when the file records neither (a checkpoint saved by hand, or renamed).
     """
     path = Path(path)
+    if is_shipped_weights(path):
+        card = shipped_card(path)
+        return {"weights": card.get("weights", "unknown"), "epoch": card.get("epoch"),
+                "global_step": card.get("global_step")}
     ckpt = torch.load(path, map_location="cpu", weights_only=True, mmap=True)
     weights = "unknown"
     for key, state in (ckpt.get("callbacks") or {}).items():
