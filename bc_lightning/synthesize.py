@@ -114,7 +114,7 @@ def synthesize(cfg: DictConfig) -> dict:
     frames, probs = decode(model, z)
     meanings = action_labels(game)
     groups = action_groups(meanings)
-    tb = SummaryWriter(str(out / "tensorboard"))
+    tb = SummaryWriter(str(out / "tensorboard" / f"{game}_synthesize"))  # a named run, not "."
     summary = {"game": game, "ckpt": str(cfg.ckpt), "prior": cfg.prior, "samples": int(cfg.samples),
                "encoded": encoded, "groups": {}, "predicted_action_share": {}}
     pred = probs.argmax(1)

@@ -74,6 +74,18 @@ def _complete_results(out_dir: Path, resume: str | None, callbacks: list) -> dic
     return prev
 
 
+def tensorboard_run_name(cfg: DictConfig, model_name: str) -> str:
+    """TensorBoard's name for the run: ``<Game>_<model><run_tag>``, e.g. ``Breakout_combined_quick``."""
+    return f"{cfg.game.name}_{model_name}{cfg.get('run_tag') or ''}"
+
+
+def _run_name(cfg: DictConfig, model) -> dict:
+    """``{"run_name": ...}`` for a logger config that has a null ``run_name``, else nothing."""
+    if "run_name" in cfg.logger and cfg.logger.run_name is None:
+        return {"run_name": tensorboard_run_name(cfg, type(model).MODEL_NAME)}
+    return {}
+
+
 def fit(cfg: DictConfig, dm, out_dir: Path, ckpt_path: str | None = None, started_at: float | None = None):
     """Build ``cfg.model``, its callbacks, logger and Trainer, and fit on ``dm`` (resuming ``ckpt_path``).
 
@@ -90,7 +102,7 @@ def fit(cfg: DictConfig, dm, out_dir: Path, ckpt_path: str | None = None, starte
     callbacks = [instantiate(c) for c in (cfg.get("callbacks") or {}).values() if c is not None and "_target_" in c]
     if _complete_results(out_dir, ckpt_path, callbacks) is not None:
         return None, model, callbacks
-    logger = instantiate(cfg.logger) if cfg.get("logger") else False
+    logger = instantiate(cfg.logger, **_run_name(cfg, model)) if cfg.get("logger") else False
     # A multi-stage model (the Separate VAE) knows how many epochs it needs in all (check_train
     # refused a trainer.max_epochs that fits neither ``epochs`` nor that total).
     max_epochs = int(getattr(model, "total_epochs", None) or cfg.trainer.max_epochs)
@@ -230,12 +242,17 @@ def _label(cfg: DictConfig, player=None) -> str | None:
 #: The hyperparameters in TensorBoard's HParams tab: what tells two runs apart, nothing else.
 HPARAM_KEYS = ("game", "model", "player", "lr", "l2", "alpha", "latent_dim", "vae_lr", "pred_lr", "vae_l2", "pred_l2",
                "epochs", "train_trajectories", "precision", "seed", "tags")
+#: Those the HParams tab shows by default. TensorBoard sorts hyperparameters by name and shows the
+#: first five, so these are named ``run/<key>`` and the others ``setting/<key>`` (which sorts after).
+#: The Separate VAE has no ``lr``: its first stage's ``vae_lr`` takes the place.
+HPARAMS_SHOWN = ("game", "model", "player", "lr", "vae_lr", "precision")
 
 
 def run_hparams(cfg: DictConfig, results: dict) -> dict:
     """The run's hyperparameters for the HParams tab (``l2`` is the paper's lambda, ``alpha`` its alpha).
 
     Only the model's own learning rates and weights appear (the Separate VAE has two of each).
+    Keys are ``run/<key>`` for :data:`HPARAMS_SHOWN`, else ``setting/<key>``.
     """
     m = cfg.model
     hp = {
@@ -247,7 +264,7 @@ def run_hparams(cfg: DictConfig, results: dict) -> dict:
     for k in ("lr", "l2", "alpha", "latent_dim", "vae_lr", "pred_lr", "vae_l2", "pred_l2"):
         if m.get(k) is not None:
             hp[k] = m[k]
-    return {k: hp[k] for k in HPARAM_KEYS if k in hp}
+    return {f"{'run' if k in HPARAMS_SHOWN else 'setting'}/{k}": hp[k] for k in HPARAM_KEYS if k in hp}
 
 
 def hparams_metrics(results: dict) -> dict:

@@ -52,7 +52,7 @@ def test_synthesize_writes_grids_traversals_and_tensorboard(quick_run, cache, tm
     for g in ("left", "right", "fire", "noop"):
         assert (tmp_path / f"synthetic_{g}.png").is_file()
     assert len(list((tmp_path / "traversal").glob("latent_*.png"))) == 32
-    ea = EventAccumulator(str(tmp_path / "tensorboard"), size_guidance={"images": 0})
+    ea = EventAccumulator(str(tmp_path / "tensorboard" / "Breakout_synthesize"), size_guidance={"images": 0})
     ea.Reload()
     assert "synthetic/left" in ea.Tags()["images"] and "traversal/latent_00" in ea.Tags()["images"]
 

@@ -194,7 +194,7 @@ def test_a_trained_and_a_random_player_are_told_apart(trained_vs_random):
     for f in ("identify.md", "accuracy.csv", "accuracy.png", "confusion.png", "cross_imitation.png"):
         assert (out / f).is_file(), f
     assert "| chance 1/K |" in (out / "identify.md").read_text()
-    ea = EventAccumulator(str(out / "tensorboard"), size_guidance={"images": 0, "scalars": 0})
+    ea = EventAccumulator(str(out / "tensorboard" / "Breakout_identify"), size_guidance={"images": 0, "scalars": 0})
     ea.Reload()
     assert {"identify/accuracy_vs_length", "identify/confusion_full", "identify/cross_imitation"} <= set(ea.Tags()["images"])
     steps = [e.step for e in ea.Scalars("identify/clone_selected/acc_at_length")]

@@ -75,12 +75,18 @@ def test_quick_combined_end_to_end_with_tensorboard(tmp_path, cache):
     for named in ("trajectories 18", "limit_train_batches 40", "interpolatory episodes 6", "player embedded-ppo-Breakout"):
         assert named in saved["label"], (named, saved["label"])
 
-    ea = EventAccumulator(str(tmp_path / "tensorboard"), size_guidance={"images": 0, "tensors": 0})
+    # TensorBoard lists the run by its name (not "."), and its first scalar card is a metric.
+    assert [p.name for p in (tmp_path / "tensorboard").iterdir()] == ["Breakout_combined_quick"]
+    ea = EventAccumulator(str(tmp_path / "tensorboard" / "Breakout_combined_quick"),
+                          size_guidance={"images": 0, "tensors": 0})
     ea.Reload()
     tags = ea.Tags()
     for t in ("train/loss", "train/loss_recon", "train/loss_kl", "train/loss_pred", "train/loss_l2", "train/acc",
-              "val/loss_recon", "val/acc", "lr-Adam", "eval/interpolatory/acc", "eval/extrapolatory/acc"):
+              "val/loss_recon", "val/acc", "trainer/lr-Adam", "trainer/epoch", "eval/interpolatory/acc",
+              "eval/extrapolatory/acc"):
         assert t in tags["scalars"], (t, tags["scalars"])
+    assert "epoch" not in tags["scalars"] and "lr-Adam" not in tags["scalars"]
+    assert sorted(tags["scalars"])[0] == "eval/extrapolatory/acc"
     assert "val/reconstructions" in tags["images"]
     assert "eval/interpolatory/confusion" in tags["images"]
     hp = ea.PluginTagToContent("hparams")
@@ -89,10 +95,13 @@ def test_quick_combined_end_to_end_with_tensorboard(tmp_path, cache):
 
     # One hparams session, with the hyperparameters that tell runs apart and nothing else.
     start = HParamsPluginData.FromString(hp["_hparams_/session_start_info"]).session_start_info
-    assert set(start.hparams) == {"game", "model", "player", "lr", "l2", "alpha", "latent_dim", "epochs",
-                                  "train_trajectories", "precision", "seed", "tags"}
-    assert start.hparams["model"].string_value == "combined" and start.hparams["tags"].string_value == "quick"
-    assert start.hparams["train_trajectories"].number_value == 14
+    assert set(start.hparams) == {"run/game", "run/model", "run/player", "run/lr", "setting/l2", "setting/alpha",
+                                  "setting/latent_dim", "setting/epochs", "setting/train_trajectories",
+                                  "run/precision", "setting/seed", "setting/tags"}
+    # TensorBoard sorts them by name and shows the first five: these five.
+    assert sorted(start.hparams)[:5] == ["run/game", "run/lr", "run/model", "run/player", "run/precision"]
+    assert start.hparams["run/model"].string_value == "combined" and start.hparams["setting/tags"].string_value == "quick"
+    assert start.hparams["setting/train_trajectories"].number_value == 14
     # Its metrics are Algorithm 1's accuracies beside val acc, with the run's values.
     exp = HParamsPluginData.FromString(hp["_hparams_/experiment"]).experiment
     names = {m.name.tag for m in exp.metric_infos}
@@ -257,3 +266,22 @@ def test_debug_limit_is_obeyed_by_the_separate_vae(tmp_path, cache, one_torch_th
     assert res["epochs_trained"] == 2 and res["global_steps"] == 2 * 10
     assert (tmp_path / "checkpoints" / "stage1_vae.ckpt").is_file()
     assert "debug=limit" in res["label"] and "limit_train_batches 10" in res["label"]
+
+
+@pytest.mark.slow
+def test_readme_quick_tour_scores_are_a_real_quick_runs(tmp_path):
+    """The README's quick-tour figures come from `python -m bc_lightning.train experiment=quick`
+    itself (its own 18-trajectory dataset, in a fresh cache): same config, same scores."""
+    import re
+
+    from bc_lightning.train import train
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    said = re.search(r"scores about\s+53%\s+\((\d+\.\d) and (\d+\.\d)%", readme)
+    assert said, "the README's quick tour no longer states its two scores"
+    with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+        cfg = compose("train", overrides=["experiment=quick", f"paths.output_dir={tmp_path}",
+                                          f"paths.cache_dir={tmp_path / 'cache'}", "callbacks.progress_bar=null"])
+    res = train(cfg)
+    got = (f"{100 * res['interpolatory']['mean']:.1f}", f"{100 * res['extrapolatory']['mean']:.1f}")
+    assert got == said.groups(), f"a quick run scores {got}; the README says {said.groups()}"

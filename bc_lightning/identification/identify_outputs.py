@@ -115,7 +115,8 @@ def write_outputs(result: dict, out_dir: Path, names: list[str], game: str) -> N
         fig.savefig(out_dir / fname)
     from torch.utils.tensorboard import SummaryWriter
 
-    writer = SummaryWriter(str(out_dir / "tensorboard"))
+    # A named run (not "."), as the training's: tensorboard --logdir <run>/tensorboard.
+    writer = SummaryWriter(str(out_dir / "tensorboard" / f"{game}_identify"))
     try:
         for tag, (fig, _) in figs.items():
             writer.add_figure(tag, fig, global_step=0)
