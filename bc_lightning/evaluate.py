@@ -18,8 +18,8 @@ from bc_lightning import conf_dir
 from bc_lightning.config_checks import check_evaluate, cli_errors, run_cli
 from bc_lightning.console import quiet_console, rerun_command
 from bc_lightning.paper import join_label, protocol_deviations
-from bc_lightning.recorded_paths import write_record_json
 from bc_lightning.data.dataset_builder import training_seeds
+from bc_lightning.results_format import write_results_json
 from bc_lightning.utils import sha256_file
 
 log = logging.getLogger(__name__)
@@ -139,7 +139,7 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
             for n in imitators
         },
     }
-    write_record_json(out_dir / "results.json", results)
+    write_results_json(out_dir / "results.json", results)
     return results
 
 

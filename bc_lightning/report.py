@@ -28,11 +28,9 @@ from bc_lightning.paper import (
     TABLE3,
     join_label,
     label_parts,
-    names_player,
-    player_phrase,
 )
-from bc_lightning.players.score import entropy_bits
 from bc_lightning.recorded_paths import portable_path, resolve_recorded_path
+from bc_lightning.results_format import format_problem
 
 log = logging.getLogger(__name__)
 
@@ -66,15 +64,11 @@ def _recorded(value: str | None, results_file: Path) -> str | None:
     return resolve_recorded_path(value, results_file.parent) if value else None
 
 
-def _weights_of(entry: dict, checkpoint: str | None, default: str) -> str:
-    """The weights an evaluation scored: as recorded, else from the project's checkpoint names."""
+def _weights_of(entry: dict, default: str) -> str:
+    """The weights an evaluation scored, as it records them (an end-of-fit evaluation: ``default``)."""
     w = entry.get("weights") or next((entry[c].get("weights") for c in ("interpolatory", "extrapolatory")
                                       if isinstance(entry.get(c), dict) and entry[c].get("weights")), None)
-    if w:
-        return str(w)
-    name = Path(checkpoint or "").name
-    # Files written before evaluations recorded it: best-epochNN.ckpt / last.ckpt are the project's names.
-    return "best" if name.startswith("best") else "final" if name == "last.ckpt" else default
+    return str(w) if w else default
 
 
 def _read(root: Path) -> tuple[list[dict], list[dict], list[dict], list[str]]:
@@ -86,6 +80,9 @@ def _read(root: Path) -> tuple[list[dict], list[dict], list[dict], list[str]]:
         except json.JSONDecodeError as e:
             warns.append(f"skipped {p}: not valid JSON ({e})")
             continue
+        if problem := format_problem(r):
+            warns.append(f"skipped {p}: {problem}")
+            continue
         player = r.get("player") or {}
         base = {"game": r.get("game"), "player": player.get("name"), "player_fails": player.get("fails_skill_test"),
                 "label": r.get("label") or "", "source": str(p.relative_to(root))}
@@ -94,7 +91,7 @@ def _read(root: Path) -> tuple[list[dict], list[dict], list[dict], list[str]]:
         elif "imitators" in r:  # an evaluate run: one evaluation per imitator
             for n, v in r["imitators"].items():
                 evals.append({**base, "model": v.get("model", n), "checkpoint": _recorded(v.get("checkpoint"), p), "entry": v,
-                              "weights": _weights_of(v, v.get("checkpoint"), "unknown"), "epoch": v.get("epoch")})
+                              "weights": _weights_of(v, "unknown"), "epoch": v.get("epoch")})
         elif "model" in r:  # a training run, with the end-of-fit evaluation when it ran one
             run = {**base, "model": r["model"], "results": r,
                    "checkpoints": {k: _recorded(c, p) for k, c in (r.get("checkpoints") or {}).items()}}
@@ -102,7 +99,7 @@ def _read(root: Path) -> tuple[list[dict], list[dict], list[dict], list[str]]:
             if any(isinstance(r.get(c), dict) for c in ("interpolatory", "extrapolatory")):
                 # The end-of-fit callback scores the weights the module holds when fit ends.
                 evals.append({**base, "model": r["model"], "checkpoint": run["checkpoints"].get("last"), "entry": r,
-                              "weights": _weights_of(r, None, "final"), "run": run,
+                              "weights": _weights_of(r, "final"), "run": run,
                               "epoch": (r.get("interpolatory") or {}).get("epoch", r.get("epochs_trained"))})
         else:
             warns.append(f"skipped {p}: neither a training nor an evaluation result")
@@ -197,8 +194,7 @@ def collect(root: Path, weights: str = "best") -> tuple[list[dict], list[str]]:
                     row["clone_full_game"] = sc["full_game_mean"]
                     row["player_full_game"] = sc["player_full_game_mean"]
                     row[f"{c}_imitator_driven_mean"] = 100 * v["mean"]
-        row["label"] = _with_player(join_label(dict.fromkeys(x for lab in labels for x in label_parts(lab))) or "",
-                                    e["player"], e.get("player_fails"))
+        row["label"] = join_label(dict.fromkeys(x for lab in labels for x in label_parts(lab))) or ""
         rows.append(row)
     covered = {(r["game"], r["model"]) for r in rows}
     for s in skipped:
@@ -210,25 +206,13 @@ def collect(root: Path, weights: str = "best") -> tuple[list[dict], list[str]]:
 
 
 def _baseline(v: dict, c: str) -> dict:
-    """The majority-action baseline and the player's action entropy of one condition's evaluation.
-
-    Recorded per episode (mean ± 2 SE, like the imitators') since evaluations write
-    ``majority_baseline``; for older files it is rebuilt from the confusion matrix, pooled over
-    steps (``{c}_majority_pooled``), and said so.
-    """
+    """The majority-action baseline (per episode, mean ± 2 SE like the imitators') and the player's
+    action entropy of one condition's evaluation, as the evaluation records them."""
     b = v.get("majority_baseline")
-    if isinstance(b, dict):
-        out = {f"{c}_majority_mean": 100 * b["mean"], f"{c}_majority_se2": 100 * b["se2"],
-               f"{c}_player_entropy_bits": b["player_entropy_bits"], f"{c}_majority_action": b["action"]}
-    elif v.get("confusion"):
-        counts = np.asarray(v["confusion"], float).sum(1)
-        if not counts.sum():
-            return {}
-        p = counts / counts.sum()
-        out = {f"{c}_majority_mean": 100 * float(p.max()), f"{c}_majority_pooled": True,
-               f"{c}_player_entropy_bits": entropy_bits(counts), f"{c}_majority_action": int(p.argmax())}
-    else:
-        return {}
+    if not isinstance(b, dict):
+        return {}  # the clone drove: there is no player's baseline to record
+    out = {f"{c}_majority_mean": 100 * b["mean"], f"{c}_majority_se2": 100 * b["se2"],
+           f"{c}_player_entropy_bits": b["player_entropy_bits"], f"{c}_majority_action": b["action"]}
     labels = v.get("actions")
     if labels:
         out[f"{c}_majority_action"] = labels[out[f"{c}_majority_action"]]
@@ -292,28 +276,18 @@ def _difficulty_lines(rows: list[dict]) -> list[str]:
            "what always predicting its most common action scores under Algorithm 1 (interpolatory / extrapolatory):", "",
            "| Game | Player entropy (bits) | Majority action | Majority baseline, interp. | Majority baseline, extrap. |",
            "|---|---|---|---|---|"]
-    pooled = False
     for g, r in sorted(games.items()):
         cells = []
         for c in ("interpolatory", "extrapolatory"):
             if f"{c}_majority_mean" not in r:
                 cells.append("—")
-            elif r.get(f"{c}_majority_pooled"):
-                pooled = True
-                cells.append(f"{r[f'{c}_majority_mean']:.1f}*")
             else:
                 cells.append(f"{r[f'{c}_majority_mean']:.1f} ± {r[f'{c}_majority_se2']:.1f}")
         ent = " / ".join(f"{r[f'{c}_player_entropy_bits']:.2f}" for c in ("interpolatory", "extrapolatory")
                          if f"{c}_player_entropy_bits" in r)
         out.append(f"| {g} | {ent} | {r.get('interpolatory_majority_action', '—')} | {cells[0]} | {cells[1]} |")
-    if pooled:
-        out += ["", "\* pooled over steps, rebuilt from the confusion matrix of an evaluation that predates the "
-                "per-episode baseline (the imitators' accuracy is a mean over episodes)."]
     return out
 
-
-#: How report says it named a player that an old label omits (written by _with_player, read by _protocol_summary).
-NAMED_BY_REPORT = "named by report from the player record: the files' label predates naming it"
 
 #: The departures that only shrink the study (the protocol's sizes), as a label starts them.
 _SIZE_CUTS = ("trajectories ", "epochs ", "interpolatory episodes ", "extrapolatory episodes ")
@@ -321,14 +295,11 @@ _SIZE_CUTS = ("trajectories ", "epochs ", "interpolatory episodes ", "extrapolat
 
 def _protocol_summary(label: str) -> str:
     """A row's protocol in two words, from its label: ``full sizes`` or ``reduced`` (only the sizes
-    cut), else ``departs``; then the precision. A label written before labels named the player
-    (completed by report) cannot say the precision, so the cell says so rather than guess fp32."""
+    cut), else ``departs``; then the precision (a label names any but the paper's fp32)."""
     parts = label_parts(label)
     rest = [p for p in parts if not p.startswith(("player ", "precision "))]
     sizes = "full sizes" if not rest else "reduced" if all(p.startswith(_SIZE_CUTS) for p in rest) else "departs"
-    precision = next((p.split()[1] for p in parts if p.startswith("precision ")), None)
-    if precision is None:
-        precision = "precision not recorded" if NAMED_BY_REPORT in label else "fp32"
+    precision = next((p.split()[1] for p in parts if p.startswith("precision ")), "fp32")
     return f"{sizes}, {precision.removesuffix('-mixed').removesuffix('-true')}"
 
 
@@ -342,7 +313,6 @@ def _summary_lines(rows: list[dict], h: dict) -> list[str]:
     out = ["| Game | Protocol | Combined VAE | Nature CNN | Separate VAE | Always the majority action | "
            "Player entropy (bits) | Clones' full games: Combined / CNN / Separate vs player |",
            "| --- | --- | --- | --- | --- | --- | --- | --- |"]
-    pooled = False
     for g, m in sorted(by.items()):
         any_row = next(iter(m.values()))
         cells = []
@@ -355,9 +325,7 @@ def _summary_lines(rows: list[dict], h: dict) -> list[str]:
         maj = []
         for c in ("interpolatory", "extrapolatory"):
             if f"{c}_majority_mean" in any_row:
-                star = "*" if any_row.get(f"{c}_majority_pooled") else ""
-                pooled |= bool(star)
-                maj.append(f"{any_row[f'{c}_majority_mean']:.1f}{star}")
+                maj.append(f"{any_row[f'{c}_majority_mean']:.1f}")
         majority = f"{' / '.join(maj)} ({any_row['interpolatory_majority_action']})" if maj else "—"
         ent = any_row.get("interpolatory_player_entropy_bits")
         clones = ([m[k].get("clone_full_game") for k in ("combined", "cnn", "separate") if k in m], any_row.get("player_full_game"))
@@ -365,8 +333,6 @@ def _summary_lines(rows: list[dict], h: dict) -> list[str]:
                  if clones[1] is not None else "—")
         out.append(f"| {g} | {_protocol_summary(any_row.get('label', ''))} | {' | '.join(cells)} | {majority} | "
                    f"{'—' if ent is None else f'{ent:.2f}'} | {clone} |")
-    if pooled:
-        out += ["", "\\* pooled over steps (an evaluation that predates the per-episode baseline)."]
     if h["games"]:
         out += ["", f"Headline (`python -m bc_lightning.report`): the Combined VAE is within ±3 points of the CNN in "
                     f"both conditions in **{len(h['combined_within_3'])} of {len(h['games'])}** games (paper: "
@@ -389,25 +355,9 @@ def _clone_cell(row: dict) -> str:
     return f"{fl} / {row['clone_full_game']:.1f} vs {row['player_full_game']:.1f}"
 
 
-def _with_player(label: str, player: str | None, failing: str | None = None) -> str:
-    """``label``, with the player named where the label predates naming it.
-
-    No player this project loads is the paper's (``paper.player_deviation``), and every
-    results.json records its player (and, for one shipped below its skill test, why), so a label
-    without a player phrase is completed here with the run's own phrase, saying that the report,
-    not the run, named it. A precision an old label omits cannot be recovered from the files and
-    stays unnamed.
-    """
-    if player and not names_player(label):
-        named = player_phrase(player, failing, NAMED_BY_REPORT)
-        label = join_label([*label_parts(label), named])
-    return label
-
-
 def _protocol_cell(row: dict, notes: list[str]) -> str:
     """``departs [i]``, adding the row's label to ``notes``, or ``none recorded`` for a row whose
-    results.json files name no departure (nor a player). That is not a claim of the paper's protocol:
-    files made before labels named every departure (the player, the precision) carry none."""
+    label names no departure (no player this project loads is the paper's, so a real run has one)."""
     if not row.get("label"):
         return "none recorded"
     if row["label"] not in notes:

@@ -21,7 +21,8 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from bc_lightning.recorded_paths import read_results_json, write_record_json
+from bc_lightning.results_format import write_results_json
+from bc_lightning.recorded_paths import read_results_json
 
 log = logging.getLogger(__name__)
 
@@ -98,7 +99,7 @@ def failed_point(out_dir: Path, game: str, model: str, reason: str, wall_time_s:
     res = {"game": game, "model": model, "status": "failed", "reason": reason, "metrics": {},
            "wall_time_s": round(wall_time_s, 1)}
     out_dir.mkdir(parents=True, exist_ok=True)
-    write_record_json(out_dir / "results.json", res)
+    write_results_json(out_dir / "results.json", res)
     log.warning("sweep point failed (recorded, the sweep goes on): %s", reason)
     return res
 

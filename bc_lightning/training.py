@@ -20,7 +20,8 @@ from omegaconf import DictConfig
 from bc_lightning.config_checks import check_train
 from bc_lightning.console import rerun_command
 from bc_lightning.paper import join_label, protocol_deviations
-from bc_lightning.recorded_paths import read_results_json, write_record_json
+from bc_lightning.results_format import write_results_json
+from bc_lightning.recorded_paths import read_results_json
 
 log = logging.getLogger(__name__)
 
@@ -166,7 +167,7 @@ def train(cfg: DictConfig) -> dict:
         results = {"game": game, "model": model_name, "status": "skipped: no player",
                    "reason": str(cause)}
         out_dir.mkdir(parents=True, exist_ok=True)
-        write_record_json(out_dir / "results.json", results)
+        write_results_json(out_dir / "results.json", results)
         return results
     dm, data_info = build_datamodule(cfg, player)
     log.info("dataset: %s (%d train / %d val trajectories)", data_info["dataset_dir"], len(dm.train_idx), len(dm.val_idx))
@@ -225,7 +226,7 @@ def train(cfg: DictConfig) -> dict:
             trainer.logger.log_hyperparams(run_hparams(cfg, results), hparams_metrics(results))
             _log_eval_text(trainer, results)
         out_dir.mkdir(parents=True, exist_ok=True)
-        write_record_json(out_dir / "results.json", results)
+        write_results_json(out_dir / "results.json", results)
         log.info("wrote %s", out_dir / "results.json")
     return results
 

@@ -10,6 +10,7 @@ refreshes the committed pages the same way (the README shows the compact summary
 """
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -37,3 +38,13 @@ def test_committed_table3_is_what_report_makes_of_the_committed_results(tmp_path
         f"a generated block of results/table3.md differs from what report makes of the committed results: {fix}")
     assert pages[1].read_text() == (RESULTS.parent / "README.md").read_text(), (
         f"the README's Table III summary differs from what report makes of the committed results: {fix}")
+
+
+def test_every_committed_results_file_has_this_format_version():
+    """The report reads only the current format; no committed file may need a regeneration."""
+    from bc_lightning.results_format import RESULTS_FORMAT_VERSION, format_problem
+
+    files = sorted(RESULTS.glob("**/results.json"))
+    assert files
+    bad = {str(p.relative_to(RESULTS)): format_problem(json.loads(p.read_text())) for p in files}
+    assert not {k: v for k, v in bad.items() if v}, f"not format_version {RESULTS_FORMAT_VERSION}"

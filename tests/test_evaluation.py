@@ -266,8 +266,11 @@ def test_evaluate_command_refuses_wrong_checkpoint_then_runs(tmp_path, breakout_
 
 
 def _write(path, obj):
+    """A results.json as the project's writers write it (with its format_version)."""
+    from bc_lightning.results_format import write_results_json
+
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(obj))
+    write_results_json(path, obj)
 
 
 def test_report_picks_best_deterministically_never_mixes_runs_and_lists_sources(tmp_path):
@@ -351,23 +354,24 @@ def test_report_writes_each_label_once_and_claims_nothing_without_one():
     assert _protocol_cell({"label": "trajectories 18 (paper 300); epochs 6 (paper 20)"}, notes) == "departs [1]"
     assert _protocol_cell({"label": "epochs 10 (paper 20)"}, notes) == "departs [2]"
     assert _protocol_cell({"label": "trajectories 18 (paper 300); epochs 6 (paper 20)"}, notes) == "departs [1]"
-    # No label is not the paper's protocol: older files name no departure at all.
+    # No label is not a claim of the paper's protocol.
     assert _protocol_cell({"label": ""}, notes) == _protocol_cell({}, notes) == "none recorded"
     assert notes == ["trajectories 18 (paper 300); epochs 6 (paper 20)", "epochs 10 (paper 20)"]
 
 
-def test_report_names_the_player_a_label_predates():
-    from bc_lightning.report import _with_player
+def test_report_skips_a_results_file_of_another_format_version_with_one_line(tmp_path):
+    """A results.json without this version's format_version is not read through guesses: it is
+    skipped, and the warning names the file, what it has and what to do."""
+    from bc_lightning.report import collect
 
-    # Labels made before they named the player get it from the player record, marked as the report's.
-    assert _with_player("epochs 10 (paper 20)", "embedded-ppo-Pong") == (
-        "epochs 10 (paper 20); player embedded-ppo-Pong (paper: SB2 zoo v1.4 DQN; named by report from the "
-        "player record: the files' label predates naming it)")
-    assert _with_player("", "embedded-ppo-Breakout").startswith("player embedded-ppo-Breakout (paper: SB2 zoo v1.4 DQN; named by report")
-    # A label that names its player, or a row with no player record, is left as it is.
-    named = "trajectories 18 (paper 300); player embedded-ppo-Enduro (paper: SB2 zoo v1.4 DQN)"
-    assert _with_player(named, "embedded-ppo-Enduro") == named
-    assert _with_player("", None) == ""
-    # A player shipped below its skill test says so, as the run's own label would.
-    assert _with_player("", "embedded-ppo-BeamRider", "mean 680.8 < floor 700").startswith(
-        "player embedded-ppo-BeamRider, shipped below its skill test: mean 680.8 < floor 700 (paper: SB2 zoo v1.4 DQN; named by report")
+    cond = {"mean": 0.8, "se2": 0.01, "episodes": 30, "weights": "best"}
+    record = {"game": "Breakout", "player": {"name": "p"}, "label": "player p (paper: x)",
+              "imitators": {"cnn": {"model": "cnn", "checkpoint": "/x/cnn.ckpt", "weights": "best",
+                                    "interpolatory": cond, "extrapolatory": cond}}}
+    _write(tmp_path / "new" / "results.json", record)
+    (tmp_path / "old").mkdir()
+    (tmp_path / "old" / "results.json").write_text(json.dumps(record))
+    rows, warns = collect(tmp_path)
+    assert len(rows) == 1 and rows[0]["eval_source"] == "new/results.json"
+    old = [w for w in warns if "old/results.json" in w]
+    assert len(old) == 1 and "no format_version" in old[0] and "regenerate it" in old[0]

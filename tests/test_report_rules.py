@@ -28,7 +28,7 @@ def _multirun(tmp_path: Path, accs: dict[str, float]) -> Path:
     root = tmp_path / "multirun"
     for job, acc in accs.items():
         (root / job).mkdir(parents=True)
-        (root / job / "results.json").write_text(json.dumps(_train_results(acc, job)))
+        (root / job / "results.json").write_text(json.dumps(_train_results(acc, job)))  # a committed file's format_version
     return root
 
 

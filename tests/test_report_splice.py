@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 
@@ -10,6 +9,7 @@ import pytest
 
 from bc_lightning.config_checks import ConfigError
 from bc_lightning.report import SECTIONS, _protocol_summary, refresh_pages, splice
+from bc_lightning.results_format import write_results_json
 
 PAGE = """# My table
 
@@ -56,14 +56,12 @@ def test_the_sections_are_those_the_committed_pages_mark():
 
 
 @pytest.mark.parametrize("label, cell", [
-    ("player p (paper: SB2 zoo v1.4 DQN; named by report from the player record: the files' label predates naming it)",
-     "full sizes, precision not recorded"),
     ("trajectories 18 (paper 300); epochs 10 (paper 20); player p (paper: SB2 zoo v1.4 DQN)", "reduced, fp32"),
     ("trajectories 48 (paper 300); precision bf16-mixed (paper fp32); player p (paper: SB2 zoo v1.4 DQN)", "reduced, bf16"),
     ("batch size 64 (paper 32); interpolatory episodes 12 (paper 300); player p (paper: x)", "departs, fp32"),
     ("player p (paper: SB2 zoo v1.4 DQN)", "full sizes, fp32"),
 ])
-def test_the_summary_names_the_protocol_from_the_label_and_never_guesses_an_unrecorded_precision(label, cell):
+def test_the_summary_names_the_protocol_and_precision_from_the_label(label, cell):
     assert _protocol_summary(label) == cell
 
 
@@ -80,7 +78,7 @@ def test_one_parser_reads_every_label_and_keeps_a_player_phrase_whole():
 def _evaluation(root, game="Breakout"):
     cond = {"mean": 0.8, "se2": 0.01, "episodes": 300}
     (root / "eval").mkdir(parents=True)
-    (root / "eval" / "results.json").write_text(json.dumps(
+    write_results_json(root / "eval" / "results.json", (
         {"game": game, "player": {"name": "p"}, "label": "player p (paper: SB2 zoo v1.4 DQN)",
          "imitators": {m: {"model": m, "checkpoint": f"/x/{m}/best-epoch01.ckpt", "weights": "best", "epoch": 1,
                            "interpolatory": cond, "extrapolatory": cond} for m in ("combined", "cnn", "separate")}}))
