@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+import numpy as np
+
 
 @dataclass(frozen=True)
 class EnvRules:
@@ -35,3 +37,15 @@ class EnvRules:
 
 #: The paper's rules: sticky actions p = 0.25, terminal on life loss, 27,000 steps at most.
 PAPER_RULES = EnvRules()
+
+
+def sticky_action(selected: int, previous: int, rng: np.random.Generator, sticky_p: float) -> tuple[int, bool]:
+    """The sticky-action rule, the one place it is coded: ``(taken, repeated)``.
+
+    With probability ``sticky_p`` the previous *taken* action (``previous``; -1 before the
+    first) is taken again instead of ``selected``. ``rng`` draws once per step that has a previous
+    action, whatever ``sticky_p`` is, so a trajectory's stream of draws never depends on it.
+    """
+    if previous >= 0 and rng.random() < sticky_p:
+        return int(previous), True
+    return int(selected), False

@@ -33,7 +33,7 @@ from stable_baselines3.common.vec_env import (
     VecFrameStack,
 )
 
-from bc_lightning.env_rules import PAPER_RULES, EnvRules
+from bc_lightning.env_rules import PAPER_RULES, EnvRules, sticky_action
 from bc_lightning.games import env_id, n_actions
 
 log = logging.getLogger(__name__)
@@ -101,12 +101,6 @@ def _find_wrapper(env: gym.Env, cls: type) -> gym.Wrapper | None:
             return env
         env = env.env
     return None
-
-
-def check_sticky_p(sticky_p: float) -> None:
-    """Refuse a sticky-action probability outside [0, 1]."""
-    if not 0.0 <= sticky_p <= 1.0:
-        raise ValueError(f"sticky_p must be in [0, 1], got {sticky_p}")
 
 
 def check_actions(game: str, n: int, selected: np.ndarray, active: np.ndarray) -> None:
@@ -189,7 +183,6 @@ class AtariVecEnv:
         """``rules``: sticky actions, life-loss rule and step cap. ``obs_out``: an optional
         (n_envs, 4, 84, 84) uint8 buffer to hold :attr:`obs` (shared memory, when a worker process
         plays these slots for :class:`ParallelAtariVecEnv`)."""
-        check_sticky_p(rules.sticky_p)
         self.game = game
         self.n_envs = n_envs
         self.n_actions = n_actions(game)
@@ -271,11 +264,7 @@ class AtariVecEnv:
             truncated=np.zeros(n, bool),
         )
         for i in np.flatnonzero(self.active):
-            rng = self._rngs[i]
-            taken = int(selected[i])
-            if self._prev[i] >= 0 and rng.random() < self.sticky_p:
-                taken = int(self._prev[i])
-                res.repeated[i] = True
+            taken, res.repeated[i] = sticky_action(int(selected[i]), int(self._prev[i]), self._rngs[i], self.sticky_p)
             frame, reward, terminated, truncated, _ = self.envs[i].step(taken)
             self._prev[i] = taken
             self.steps[i] += 1

@@ -36,7 +36,7 @@ from multiprocessing.connection import Connection
 import numpy as np
 
 from bc_lightning.env_rules import PAPER_RULES, EnvRules
-from bc_lightning.envs import FRAME_SHAPE, STACK, AtariVecEnv, StepResult, check_actions, check_sticky_p
+from bc_lightning.envs import FRAME_SHAPE, STACK, AtariVecEnv, StepResult, check_actions
 from bc_lightning.games import n_actions
 
 log = logging.getLogger(__name__)
@@ -125,7 +125,6 @@ class ParallelAtariVecEnv:
         *,
         workers: int = 2,
     ) -> None:
-        check_sticky_p(rules.sticky_p)
         self.rules = rules
         self.game = game
         self.n_envs = n_envs

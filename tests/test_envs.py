@@ -347,3 +347,27 @@ def test_the_action_label_table_is_what_the_emulator_says():
         finally:
             env.close()
         assert len(ACTION_LABELS[game]) == GAMES[game], game
+
+
+def test_the_sticky_rule_is_one_function_that_draws_once_per_step_with_a_previous_action():
+    """env_rules.sticky_action: repeat the previous taken action with probability p; one draw per
+    step that has a previous action (none before the first), so the stream never depends on p."""
+    import numpy as np
+
+    from bc_lightning.env_rules import sticky_action
+
+    assert sticky_action(3, -1, np.random.default_rng(0), 0.99) == (3, False)
+    a, b = np.random.default_rng(7), np.random.default_rng(7)
+    for p in (0.0, 0.25):
+        sticky_action(1, 2, a, p)
+    b.random(), b.random()
+    assert a.random() == b.random(), "one draw per call with a previous action, whatever p"
+    rng = np.random.default_rng(1)
+    repeats = sum(sticky_action(0, 5, rng, 0.25)[1] for _ in range(4000))
+    assert abs(repeats / 4000 - 0.25) < 0.03
+    import bc_lightning.envs as envs
+    import bc_lightning.players.score as score
+
+    assert not hasattr(envs, "check_sticky_p"), "p is checked where it is defined, in EnvRules"
+    with pytest.raises(ValueError, match="sticky_p"):
+        score.play_games(None, "Breakout", sticky_p=1.0)  # refused before any emulator starts

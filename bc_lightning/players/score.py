@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from bc_lightning.env_rules import PAPER_RULES
-from bc_lightning.envs import check_sticky_p, make_sb3_vec_env
+from bc_lightning.env_rules import PAPER_RULES, EnvRules, sticky_action
+from bc_lightning.envs import make_sb3_vec_env
 from bc_lightning.players.player_interface import Player, act_keyed
 
 
@@ -26,7 +26,7 @@ def play_games(
     action is taken again, once a previous action exists; game ``i`` draws from its own generator
     seeded by ``(seed, i)``.
     """
-    check_sticky_p(sticky_p)
+    EnvRules(sticky_p=sticky_p, max_steps=max_steps)  # refuses a p outside [0, 1) or a cap below 1
     venv = make_sb3_vec_env(game, episodes, seed, terminal_on_life_loss=True, clip_reward=False)
     obs = venv.reset()
     scores = np.full(episodes, np.nan)
@@ -41,10 +41,9 @@ def play_games(
         selected = np.asarray(act_keyed(player, obs.transpose(0, 3, 1, 2), keys), dtype=np.int64)
         counts += np.bincount(selected[playing], minlength=player.n_actions)
         taken = selected.copy()
-        if sticky_p > 0:
+        if sticky_p > 0:  # the generators serve sticky actions only: none is drawn without them
             for i in np.flatnonzero(playing):
-                if prev[i] >= 0 and rngs[i].random() < sticky_p:
-                    taken[i] = prev[i]
+                taken[i] = sticky_action(int(selected[i]), int(prev[i]), rngs[i], sticky_p)[0]
         prev = taken
         obs, reward, _, infos = venv.step(np.where(playing, taken, 0))
         partial += reward
