@@ -138,8 +138,17 @@ def check_protocol(cfg: DictConfig, key: str, count: str, unit: str) -> None:
     check_int(cfg, f"{key}.seed", 0)
 
 
+def check_rules(cfg: DictConfig) -> None:
+    """``rules.*`` (conf/rules), which the protocol and the conditions take: named as the user typed them."""
+    check_float(cfg, "rules.sticky_p", 0.0, 1.0, hi_open=True, hint=" (the paper's 0.25)")
+    check_bool(cfg, "rules.terminal_on_life_loss")
+    check_int(cfg, "rules.max_steps", 1, hint=f" (recorded steps per episode; the paper caps at {PAPER_RULES.max_steps})")
+
+
 def check_data(cfg: DictConfig, *, training: bool) -> None:
-    """``data.*``: generation, protocol, split and loading."""
+    """``data.*``: generation, protocol, split and loading (and the ``rules`` they take)."""
+    if "rules" in cfg:
+        check_rules(cfg)
     check_choice(cfg, "data.verify", VERIFY)
     check_int(cfg, "data.n_envs", 1, hint=" (environments in lockstep)")
     check_int(cfg, "data.workers", 0, hint=" (0 steps the emulators in this process)")

@@ -87,6 +87,8 @@ CATALOGUE = [
     ("evaluate", ["checkpoints=[{ckpt}]", "eval.extrapolatory.seed=0"], "eval.extrapolatory.seed=0"),
     ("synthesize", [], "ckpt is required: pass ckpt=<value>"),
     ("synthesize", ["ckpt={ckpt}", "prior=uniform"], "uniform"),
+    ("train", ["rules.sticky_p=1"], "rules.sticky_p=1"),
+    ("generate", ["rules.max_steps=0"], "rules.max_steps=0"),
     ("train", ["checkpoint_every_min=0"], "checkpoint_every_min=0"),
     ("train", ["checkpoint_every_min=-1"], "checkpoint_every_min=-1"),
     ("train", ["model.alpha=inf"], "model.alpha=inf"),

@@ -371,3 +371,30 @@ def test_the_sticky_rule_is_one_function_that_draws_once_per_step_with_a_previou
     assert not hasattr(envs, "check_sticky_p"), "p is checked where it is defined, in EnvRules"
     with pytest.raises(ValueError, match="sticky_p"):
         score.play_games(None, "Breakout", sticky_p=1.0)  # refused before any emulator starts
+
+
+def test_the_rules_are_written_once_in_yaml_and_every_protocol_takes_them():
+    """conf/rules/paper.yaml: rules.sticky_p=0 reaches the dataset's protocol and every condition;
+    the defaults are the paper's (PAPER_RULES), and one key still overrides one protocol."""
+    from hydra import compose, initialize_config_dir
+
+    from bc_lightning import conf_dir
+    from bc_lightning.data.protocol import Protocol
+    from bc_lightning.env_rules import PAPER_RULES
+    from bc_lightning.evaluation.algorithm1 import Condition
+
+    def rules_of(*overrides):
+        with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+            cfg = compose("train", overrides=list(overrides))
+        return Protocol.from_config(cfg.data.protocol).rules, [Condition.from_config(cfg.eval[c]).protocol().rules
+                                                              for c in ("interpolatory", "extrapolatory")]
+
+    data, conds = rules_of()
+    assert data == PAPER_RULES and conds == [PAPER_RULES, PAPER_RULES]
+    data, conds = rules_of("rules.sticky_p=0")
+    assert data.sticky_p == 0 and [c.sticky_p for c in conds] == [0, 0]
+    data, conds = rules_of("eval.extrapolatory.sticky_p=0.5")
+    assert data.sticky_p == 0.25 and [c.sticky_p for c in conds] == [0.25, 0.5]
+    literal = [p.relative_to(conf_dir()).as_posix() for p in conf_dir().rglob("*.yaml")
+               if any(v in p.read_text() for v in ("sticky_p: 0.25", "max_steps: 27000", "terminal_on_life_loss: true"))]
+    assert literal == ["rules/paper.yaml"], literal

@@ -1,4 +1,6 @@
 # SPEC section 3: 300 trajectories, 200 normal starts, 50 after 75 and 50 after 100 random actions.
+defaults:
+  - /rules@_global_.rules: paper
 cache_root: ${paths.cache_dir}/datasets
 n_envs: 16            # environments stepped in lockstep during generation
 workers: 2            # emulator processes for those envs (0: all in this process); same bytes either way
@@ -7,9 +9,9 @@ protocol:
   trajectories: 300
   # A cycle of [random_actions, share]: 4 normal, 1 after 75, 1 after 100 -> 200/50/50 of 300.
   conditions: [[0, 4], [75, 1], [100, 1]]
-  sticky_p: 0.25
-  terminal_on_life_loss: true
-  max_steps: 27000    # cap on recorded steps per trajectory
+  sticky_p: ${rules.sticky_p}                            # the rules: conf/rules/paper.yaml
+  terminal_on_life_loss: ${rules.terminal_on_life_loss}
+  max_steps: ${rules.max_steps}
   seed: 0             # each trajectory's seed derives from (seed, index)
 split:
   val_fraction: 0.2   # by trajectory, stratified by start condition: 160+40+40 / 40+10+10

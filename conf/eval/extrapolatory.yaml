@@ -3,6 +3,6 @@ name: extrapolatory
 episodes: 300
 conditions: [[150, 1]]
 seed: 2000002
-sticky_p: 0.25
-terminal_on_life_loss: true
-max_steps: 27000
+sticky_p: ${rules.sticky_p}          # the rules: conf/rules/paper.yaml
+terminal_on_life_loss: ${rules.terminal_on_life_loss}
+max_steps: ${rules.max_steps}

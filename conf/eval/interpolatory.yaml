@@ -3,6 +3,6 @@ name: interpolatory
 episodes: 300
 conditions: [[0, 4], [75, 1], [100, 1]]
 seed: 1000001          # episode seeds derive from (seed, index); checked disjoint from the data's
-sticky_p: 0.25
-terminal_on_life_loss: true
-max_steps: 27000
+sticky_p: ${rules.sticky_p}          # the rules: conf/rules/paper.yaml
+terminal_on_life_loss: ${rules.terminal_on_life_loss}
+max_steps: ${rules.max_steps}
