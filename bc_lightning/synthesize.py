@@ -52,7 +52,7 @@ def with_training_data(cfg: DictConfig) -> DictConfig:
     if run_cfg.is_file():
         run = OmegaConf.load(run_cfg)
         OmegaConf.set_struct(cfg, False)
-        for key in ("data", "player"):
+        for key in ("data", "player", "rules"):  # rules: the data's protocol interpolates them
             if key not in given and key in run:
                 cfg[key] = run[key]
         if "paths" not in given and "cache_dir" in run.get("paths", {}):
