@@ -7,9 +7,11 @@ from pathlib import Path
 
 import pytest
 
-# Tests never touch the network, and 2 cores are shared by the whole suite.
+# Tests never touch the network. One torch thread: the tiny models gain nothing from a second,
+# and on 2 cores shared with the emulator processes a second OpenMP thread spins while they run
+# (the quick end-to-end test took 224 s with 2 threads beside another job, 40 s with 1).
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
-os.environ.setdefault("OMP_NUM_THREADS", "2")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER_WEIGHTS = REPO.parent / "shared" / "paper" / "weights"

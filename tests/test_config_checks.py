@@ -160,6 +160,7 @@ def test_report_on_a_missing_folder(tmp_path, capsys):
     assert e.value.code == 2 and "nowhere" in err and "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_every_entry_point_exits_2_without_traceback(tmp_path):
     """One real subprocess per entry point, all at once; HYDRA_FULL_ERROR=1 brings the traceback back."""
     env = {**os.environ, "PYTHONPATH": str(REPO), "OMP_NUM_THREADS": "1"}
@@ -191,6 +192,7 @@ def test_every_entry_point_exits_2_without_traceback(tmp_path):
     assert not (tmp_path / "cache").exists()
 
 
+@pytest.mark.slow
 def test_ctrl_c_exits_quietly(tmp_path):
     """SIGINT in the middle of generation (workers running): exit 130, no traceback from anyone."""
     import signal

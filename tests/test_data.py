@@ -77,6 +77,7 @@ def test_stacks_are_the_observations_the_player_saw(tiny_dataset, breakout_playe
     assert checked_prefix > 0, "random-phase frames are in the first stacks"
 
 
+@pytest.mark.slow
 def test_kill_and_resume_gives_the_same_bytes(tiny_dataset, tmp_path):
     reader, _, _ = tiny_dataset
     cache = tmp_path / "killed"

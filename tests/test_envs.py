@@ -232,6 +232,7 @@ def _play(env, specs, player=None):
     return {e.spec.index: e for e in eps}
 
 
+@pytest.mark.slow
 def test_worker_processes_give_the_same_episodes_bit_for_bit(breakout_player):
     """make_vec_env(workers=2) plays the same trajectories as the in-process env, byte for byte."""
     from bc_lightning.rollout import EpisodeSpec

@@ -42,6 +42,7 @@ def test_player_imitating_itself_scores_exactly_100(breakout_player):
     assert conf.sum() == res["self"]["steps"] and conf.trace() == conf.sum()
 
 
+@pytest.mark.slow
 def test_majority_baseline_is_a_constant_imitator_scored_like_the_others(breakout_player):
     """The majority-action baseline equals Algorithm 1's score of an imitator that always predicts
     the player's most common action on those episodes; its entropy is the player's action entropy."""
@@ -96,6 +97,7 @@ def test_report_headline_counts_games_like_the_paper(tmp_path):
     assert "**2 of 3** games (Breakout, Qbert); paper: 6 of 8" in text and "**1 of 3** (Breakout)" in text
 
 
+@pytest.mark.slow
 def test_random_imitator_scores_near_chance(breakout_player):
     """A uniform imitator matches the player 1/n of the time whatever the player's action frequencies."""
     cond = Condition(name="extrapolatory", episodes=12, conditions=((0, 1),), seed=99, max_steps=300)
@@ -110,6 +112,7 @@ def test_random_imitator_scores_near_chance(breakout_player):
     assert abs(r["mean"] - 0.25) < r["se2"] * 2 + 0.05
 
 
+@pytest.mark.slow
 def test_same_seeds_same_per_episode_accuracies(breakout_player):
     from bc_lightning.models import CombinedVAE
 
@@ -120,6 +123,7 @@ def test_same_seeds_same_per_episode_accuracies(breakout_player):
     assert [r["accuracy"] for r in a] == [r["accuracy"] for r in b]
 
 
+@pytest.mark.slow
 def test_vae_scores_do_not_depend_on_envs_neighbours_or_global_rng(breakout_player):
     """A sampling imitator's noise comes from (episode seed, step, name): n_envs 1 or 8, alone or
     beside two others, the per-episode accuracies are identical, and torch's RNG is untouched."""
@@ -161,6 +165,7 @@ def test_seed_overlap_refused_or_forced():
         check_seeds(Condition.from_config(cfg.eval[name]), {s.seed for s in Protocol().specs(5000)})
 
 
+@pytest.mark.slow
 def test_an_interrupted_evaluate_keeps_each_finished_condition_and_completes_the_rest(tmp_path, monkeypatch, caplog):
     import lightning as L
     from hydra import compose, initialize_config_dir
@@ -215,6 +220,7 @@ def test_an_interrupted_evaluate_keeps_each_finished_condition_and_completes_the
     assert (out / "eval_per_episode.csv").read_text() == (tmp_path / "whole" / "eval_per_episode.csv").read_text()
 
 
+@pytest.mark.slow
 def test_evaluate_command_refuses_wrong_checkpoint_then_runs(tmp_path, breakout_player):
     import lightning as L
     from hydra import compose, initialize_config_dir

@@ -38,6 +38,7 @@ def test_action_groups_for_every_game():
         assert groups and all(groups.values()), g
 
 
+@pytest.mark.slow
 def test_synthesize_writes_grids_traversals_and_tensorboard(quick_run, cache, tmp_path):  # noqa: F811
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
@@ -234,6 +235,7 @@ def test_table3_skips_and_lists_games_without_a_player(tmp_path, cache, monkeypa
     assert "Not run, no player available (nothing was substituted): Qbert" in md.read_text()
 
 
+@pytest.mark.slow
 def test_a_diverging_point_is_recorded_and_a_rerun_skips_finished_points(tmp_path):
     """A real 2-point multirun of the Combined VAE grid where lr=10 diverges at once: that point is
     recorded as failed with its reason (naming no checkpoint that does not exist), the other runs,
@@ -285,6 +287,7 @@ def test_a_diverging_point_is_recorded_and_a_rerun_skips_finished_points(tmp_pat
 
 
 @pytest.mark.parametrize("nb", ["01_dataset.ipynb", "02_latent_space.ipynb", "03_results.ipynb"])
+@pytest.mark.slow
 def test_notebook_executes(nb, quick_run, cache, monkeypatch):  # noqa: F811
     import nbformat
     from nbclient import NotebookClient
@@ -299,6 +302,7 @@ def test_notebook_executes(nb, quick_run, cache, monkeypatch):  # noqa: F811
     NotebookClient(book, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(REPO)}}).execute()
 
 
+@pytest.mark.slow
 def test_latent_notebook_runs_on_the_shipped_imitator_without_any_setting(monkeypatch):
     """Nothing set: 02 uses the shipped MsPacman Combined VAE and its card's prior, no dataset."""
     import nbformat
@@ -313,6 +317,7 @@ def test_latent_notebook_runs_on_the_shipped_imitator_without_any_setting(monkey
     assert "MsPacman-combined.npz" in first and "its card's (8248 training samples)" in first
 
 
+@pytest.mark.slow
 def test_synthesize_fits_the_prior_on_the_checkpoints_own_training_data(quick_run, cache, tmp_path, monkeypatch):  # noqa: F811
     """No data overrides: the data and cache come from the run folder the checkpoint sits in."""
     from omegaconf import OmegaConf
@@ -339,6 +344,7 @@ def test_synthesize_fits_the_prior_on_the_checkpoints_own_training_data(quick_ru
 
 
 @pytest.mark.parametrize(("nb", "says"), [("01_dataset.ipynb", "No dataset under"), ("02_latent_space.ipynb", "Set BC_DATASET")])
+@pytest.mark.slow
 def test_a_notebook_says_what_it_is_missing_in_its_first_code_cell(nb, says, tmp_path, monkeypatch):
     """01 without a dataset; 02 with a checkpoint of the user's but not its dataset."""
     import nbformat

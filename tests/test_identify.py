@@ -98,6 +98,7 @@ def test_roster_specs_names_and_errors(tmp_path):
 
 
 # ------------------------------------------------------------------------ the clone drives
+@pytest.mark.slow
 def test_imitator_driver_with_the_player_as_its_own_imitator(breakout_player, tmp_path):
     from bc_lightning.evaluation.algorithm1 import Condition, PlayerAsImitator, evaluate
     from bc_lightning.report import write_report
@@ -131,6 +132,7 @@ def test_imitator_driver_with_the_player_as_its_own_imitator(breakout_player, tm
 
 
 @pytest.mark.usefixtures("one_torch_thread")
+@pytest.mark.slow
 def test_a_sampling_clone_drives_the_same_whatever_the_batch_or_global_rng(breakout_player):
     """A Combined VAE at the controls samples z from (episode seed, step, name) alone: the same
     episodes, agreement and clone scores with 2 or 3 envs, whatever torch's global RNG holds."""
@@ -175,6 +177,7 @@ def trained_vs_random(tmp_path_factory, cache):  # noqa: F811
     return out, res
 
 
+@pytest.mark.slow
 def test_a_trained_and_a_random_player_are_told_apart(trained_vs_random):
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
@@ -203,6 +206,7 @@ def test_a_trained_and_a_random_player_are_told_apart(trained_vs_random):
     assert res["pooled_vae"]["train_samples"] == sum(p["train_samples"] for p in res["players"])
 
 
+@pytest.mark.slow
 def test_copies_of_one_player_score_near_chance(tmp_path, cache):  # noqa: F811
     from bc_lightning.identify import identify
 
@@ -219,6 +223,7 @@ def test_copies_of_one_player_score_near_chance(tmp_path, cache):  # noqa: F811
     assert identify(cfg)["accuracy"] == res["accuracy"]
 
 
+@pytest.mark.slow
 def test_identify_cli_refuses_a_missing_player_file_in_one_line(tmp_path):
     cmd = [sys.executable, "-m", "bc_lightning.identify", f"players=[embedded,file:{tmp_path}/nope.zip]",
            f"hydra.run.dir={tmp_path}/run", f"paths.cache_dir={tmp_path}/cache"]
@@ -229,6 +234,7 @@ def test_identify_cli_refuses_a_missing_player_file_in_one_line(tmp_path):
     assert not (tmp_path / "cache" / "datasets").exists(), "refused before any data was generated"
 
 
+@pytest.mark.slow
 def test_players_notebook_executes(trained_vs_random, monkeypatch):
     import nbformat
     from nbclient import NotebookClient

@@ -353,6 +353,7 @@ def _payload_checkpoint(tmp_path: Path) -> tuple[Path, Path]:
     return path, marker
 
 
+@pytest.mark.slow
 def test_checkpoint_with_payload_refused_by_every_entry_point(tmp_path):
     """`train ckpt_path=`, `evaluate` and `synthesize` refuse it: exit 2, one line naming the file."""
     path, marker = _payload_checkpoint(tmp_path)

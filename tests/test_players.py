@@ -36,8 +36,8 @@ def _tiered(cases: list[tuple[str, str]], keep) -> list:
             for i, (g, v) in enumerate(cases)]
 
 
-# The default tier plays every game's default player; the Breakout ladder's rungs run in the slow tier.
-@pytest.mark.parametrize(("game", "variant"), _tiered(EMBEDDED, lambda i, g, v: v == "default"))
+# The default tier plays Breakout's default player; the other games' and the ladder's rungs run in the slow tier.
+@pytest.mark.parametrize(("game", "variant"), _tiered(EMBEDDED, lambda i, g, v: g == "Breakout" and v == "default"))
 def test_embedded_player_card_and_play(game, variant):
     """Each shipped player has a complete card, and on fixed seeds (bounded steps) it earns clearly
     more than a random player."""
@@ -100,6 +100,7 @@ FP16 = [(g, v) for g, v in EMBEDDED if _card(g, v).get("weights_dtype") == "floa
 
 # The default tier replays one fp16 player (10,000+ observations each); the others run in the slow tier.
 @pytest.mark.parametrize(("game", "variant"), _tiered(FP16, lambda i, g, v: i == 0))
+@pytest.mark.slow
 def test_fp16_player_selects_the_fp32_actions_on_its_own_dataset(game, variant):
     """An fp16 player replays the protocol's first 10,000+ observations of its own dataset and
     selects, at every one, the action its float32 weights selected (the hash the card recorded
@@ -295,6 +296,7 @@ def test_hub_player_from_local_cache_in_hub_layout(tmp_path, monkeypatch):
     assert player.revision == rev and player_record(player)["revision"] == rev  # recorded in results
 
 
+@pytest.mark.slow
 def test_player_command_trains_resumes_and_reproduces_its_card(tmp_path):
     """`python -m bc_lightning.player` on a tiny budget: zip without optimizer, card, resume, re-score."""
     import json
@@ -352,6 +354,7 @@ def test_player_command_trains_resumes_and_reproduces_its_card(tmp_path):
     assert again["scores"] == card["scores"] and again["random_score_mean"] == card["random_score_mean"]
 
 
+@pytest.mark.slow
 def test_stop_at_ends_a_segment_on_a_checkpoint_and_keeps_the_full_schedule(tmp_path):
     """stop_at: the segment ends on its checkpoint with no final zip (so the run is not "done"),
     the learning rate there is the one of the full `steps` schedule, and the same command without
@@ -389,6 +392,7 @@ def test_stop_at_ends_a_segment_on_a_checkpoint_and_keeps_the_full_schedule(tmp_
     assert segments == [("start", 0), ("end", 128), ("start", 128), ("end", 256)]
 
 
+@pytest.mark.slow
 def test_subprocess_envs_train_the_same_player_as_in_process_envs(tmp_path):
     """subprocess_envs=true only moves the games into worker processes: the checkpoint's weights
     and the run's counters are bit-identical to an in-process training of the same config."""
@@ -417,6 +421,7 @@ def test_subprocess_envs_train_the_same_player_as_in_process_envs(tmp_path):
     assert start["event"] == "start" and start["device"] == "cpu"
 
 
+@pytest.mark.slow
 def test_value_based_player_survives_sigkill_resumes_with_a_refill_and_reproduces_its_card(tmp_path):
     """algo=qrdqn on real MsPacman, a few hundred steps: SIGKILLed after its 200-step checkpoint,
     the same command resumes from it (online and target networks, optimizer, counters, epsilon),
@@ -506,6 +511,7 @@ def test_value_based_player_survives_sigkill_resumes_with_a_refill_and_reproduce
     np.testing.assert_array_equal(load_player(shipped, "MsPacman").act(obs), load_player(src, "MsPacman").act(obs))
 
 
+@pytest.mark.slow
 def test_shipping_a_snapshot_states_its_cost_and_refuses_one_that_does_not_play(tmp_path, monkeypatch):
     """players.embed: a checkpoint ships with the run's record, its wall time, the training curve
     and the shipped file's own card; a player below its floor ships only with --keep-failing,

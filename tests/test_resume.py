@@ -28,6 +28,7 @@ def _cmd(run: Path, cache: Path) -> list[str]:
             "checkpoint_every_min=0.03"]   # a timed checkpoint every 1.8 s
 
 
+@pytest.mark.slow
 def test_sigint_mid_epoch_then_readme_resume_matches_an_uninterrupted_run(tmp_path, cache):  # noqa: F811
     """Combined VAE (it samples z, so RNG state matters): killed by Ctrl-C mid-epoch after a timed
     checkpoint, resumed with the command it prints, it ends with the same weights and metrics."""

@@ -115,7 +115,8 @@ def test_quick_combined_end_to_end_with_tensorboard(tmp_path, cache):
     assert "synthetic/frames" in tags["images"], "Combined VAE: synthetic frames at the end of training"
 
 
-@pytest.mark.parametrize("model", ["cnn", pytest.param("separate", marks=pytest.mark.slow)])
+@pytest.mark.slow
+@pytest.mark.parametrize("model", ["cnn", "separate"])
 def test_quick_other_models(tmp_path, cache, model):
     from bc_lightning.train import train
 
@@ -165,6 +166,7 @@ def _cmd(tmp: Path, cache: Path, *extra: str) -> list[str]:
             "eval.interpolatory.episodes=2", "eval.extrapolatory.episodes=2", *extra]
 
 
+@pytest.mark.slow
 def test_killed_run_resumes_with_ckpt_path_last(tmp_path, cache):
     cmd = _cmd(tmp_path, cache, "model=cnn", "epochs=3", "trainer.limit_train_batches=8")
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
