@@ -2,9 +2,11 @@
 
     python results/sweep_mspacman/compare.py
 
-Reads each sweep's summary (``<sweep>.csv``, copied here by ``run_sweeps.sh``) and the wall times
-it appended (``wall_times.txt``), and writes one page: per sweep, its winner and the paper's value
-of every swept hyperparameter, whether they agree, how many points failed, and the wall time.
+Reads each sweep's summary (``<sweep>.csv``, copied here by ``run_sweeps.sh``) and writes one page:
+per sweep, its winner and the paper's value of every swept hyperparameter, whether they agree,
+the points tied with the winner, how many points failed, and the time its points trained (the
+sum of each point's own wall time; ``wall_times.txt`` keeps the invocations' wall clock, which
+misses invocations that were killed).
 """
 
 from __future__ import annotations
@@ -45,7 +47,7 @@ def _swept(rows: list[dict]) -> list[str]:
     return sorted(k for k, v in values.items() if len(v) > 1)
 
 
-def wall_times() -> dict[str, float]:
+def wall_times() -> dict[str, float]:  # the invocations' wall clock (wall_times.txt)
     """sweep -> seconds over all its invocations (a resumed sweep has several lines)."""
     out: dict[str, float] = defaultdict(float)
     p = HERE / "wall_times.txt"
@@ -78,8 +80,10 @@ def sweep_section(name: str, walls: dict[str, float]) -> list[str]:
     ok = [r for r in rows if r["status"] == "ok" and _value(r, metric) is not None]
     failed = len(rows) - len(ok)
     keys = _swept(rows)
-    lines = [f"## {name}", "", f"{len(rows)} points ({failed} failed), optimizing {metric} ({mode}); "
-             f"wall time {walls.get(name, 0) / 3600:.2f} h. Every point: [{name}.md]({name}.md).", ""]
+    trained = sum(float(r.get("wall_time_s") or 0) for r in rows)
+    lines = [f"## {name}", "", f"{len(rows)} points ({failed} failed), optimizing {metric} ({mode}); its points "
+             f"trained {trained / 3600:.2f} h in all (one torch thread each, beside the other sweep lane and at times other work, on 2 cores). "
+             f"Every point: [{name}.md]({name}.md).", ""]
     if not ok:
         return lines + ["No point finished.", ""]
     best = (min if mode == "min" else max)(ok, key=lambda r: _value(r, metric))
@@ -89,7 +93,10 @@ def sweep_section(name: str, walls: dict[str, float]) -> list[str]:
         ours, paper = float(chosen[k]), HPARAMS[model].get(k.removeprefix("model."))
         agree = "yes" if paper is not None and math.isclose(ours, paper) else "no"
         lines.append(f"| {k} | {ours:g} | {'-' if paper is None else f'{paper:g}'} | {agree} |")
-    lines += ["", f"Winner's {metric}: {_value(best, metric):.4f}.", ""]
+    ties = [r["job"] for r in ok if r is not best and _value(r, metric) == _value(best, metric)]
+    tie = (f" Tied with {len(ties)} other point(s) ({', '.join(ties)}): the first in the sweep's order wins."
+           if ties else "")
+    lines += ["", f"Winner's {metric}: {_value(best, metric):.4f}.{tie}", ""]
     return lines
 
 

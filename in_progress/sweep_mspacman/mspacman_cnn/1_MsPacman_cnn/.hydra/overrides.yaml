@@ -1,5 +1,0 @@
-- model.lr=0.0001
-- model.l2=1e-05
-- hparams_search=mspacman_cnn
-- budget=sweep_cpu
-- callbacks.progress_bar=null

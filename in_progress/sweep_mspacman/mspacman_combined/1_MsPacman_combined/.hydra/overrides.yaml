@@ -1,5 +1,0 @@
-- model.lr=0.0001
-- model.l2=0.001
-- hparams_search=mspacman_combined
-- budget=sweep_cpu
-- callbacks.progress_bar=null

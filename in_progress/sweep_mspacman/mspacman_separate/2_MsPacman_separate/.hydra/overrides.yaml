@@ -1,5 +1,0 @@
-- model.vae_lr=1e-05
-- model.vae_l2=1e-05
-- hparams_search=mspacman_separate
-- budget=sweep_cpu
-- callbacks.progress_bar=null
