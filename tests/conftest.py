@@ -41,9 +41,10 @@ def breakout_player():
 @pytest.fixture(scope="session")
 def tiny_protocol():
     from bc_lightning.data.protocol import Protocol
+    from bc_lightning.env_rules import EnvRules
 
     # Short random phases keep the test fast while still crossing life losses.
-    return Protocol(trajectories=TINY_TRAJ, conditions=((0, 4), (30, 1), (45, 1)), max_steps=400)
+    return Protocol(trajectories=TINY_TRAJ, conditions=((0, 4), (30, 1), (45, 1)), rules=EnvRules(max_steps=400))
 
 
 @pytest.fixture(scope="session")

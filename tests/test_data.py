@@ -38,7 +38,7 @@ def test_protocol_mix_and_seeds():
     assert len({s.seed for s in specs}) == 300
     assert p.spec(123) == specs[123], "any trajectory can be regenerated alone"
     assert Protocol(trajectories=900).digest() == p.digest(), "extending keeps the same dataset"
-    assert Protocol(sticky_p=0.0).digest() != p.digest()
+    assert Protocol(rules=EnvRules(sticky_p=0.0)).digest() != p.digest()
 
 
 def test_generation_is_deterministic(tiny_dataset, breakout_player, tiny_protocol, tmp_path):
@@ -58,7 +58,7 @@ def test_generation_is_deterministic(tiny_dataset, breakout_player, tiny_protoco
 def test_stacks_are_the_observations_the_player_saw(tiny_dataset, breakout_player, tiny_protocol):
     """Replaying each trajectory from its seed alone reproduces every stored stack and label."""
     reader, _, _ = tiny_dataset
-    env = AtariVecEnv("Breakout", 1, EnvRules(sticky_p=tiny_protocol.sticky_p, max_steps=tiny_protocol.max_steps))
+    env = AtariVecEnv("Breakout", 1, tiny_protocol.rules)
     checked_prefix = 0
     for rec in reader.records[:8]:
         tr = reader.trajectory(rec["index"])
@@ -135,7 +135,7 @@ def test_corrupt_truncated_and_wrong_dataset_refused(tiny_dataset, tmp_path):
 
 def test_other_player_gets_its_own_dataset(tiny_dataset, tiny_protocol):
     reader, _, root = tiny_dataset
-    other, _ = ensure_dataset("Breakout", RandomPlayer(4, 0), Protocol(trajectories=6, max_steps=50), root, n_envs=3)
+    other, _ = ensure_dataset("Breakout", RandomPlayer(4, 0), Protocol(trajectories=6, rules=EnvRules(max_steps=50)), root, n_envs=3)
     assert other.root != reader.root
 
 
@@ -186,7 +186,7 @@ def test_a_bigger_cache_trains_exactly_the_configured_trajectories(tiny_dataset,
 
     _, _, root = tiny_dataset
     shutil.copytree(root, tmp_path / "datasets", symlinks=False, ignore=shutil.ignore_patterns(".lock"))
-    protocol = Protocol(trajectories=TINY_TRAJ, conditions=((0, 4), (30, 1), (45, 1)), max_steps=400)
+    protocol = Protocol(trajectories=TINY_TRAJ, conditions=((0, 4), (30, 1), (45, 1)), rules=EnvRules(max_steps=400))
     big, _ = ensure_dataset("Breakout", breakout_player, protocol, tmp_path / "datasets", n_envs=6,
                             trajectories=TINY_TRAJ + 6)
     assert len(big) == TINY_TRAJ + 6 and len(big.manifest["trajectories"]) == TINY_TRAJ + 6

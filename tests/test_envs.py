@@ -210,7 +210,7 @@ def test_dataset_is_the_same_with_1_and_8_envs(game, tmp_path):
     from bc_lightning.data.protocol import Protocol
 
     player = _ObsHashPlayer(GAMES[game])
-    protocol = Protocol(trajectories=8, conditions=((0, 1), (30, 1)), max_steps=1000)
+    protocol = Protocol(trajectories=8, conditions=((0, 1), (30, 1)), rules=EnvRules(max_steps=1000))
     one, _ = ensure_dataset(game, player, protocol, tmp_path / "one", n_envs=1)
     eight, _ = ensure_dataset(game, player, protocol, tmp_path / "eight", n_envs=8)
     assert (Path(one.root) / "manifest.json").read_bytes() == (Path(eight.root) / "manifest.json").read_bytes()

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 
+from bc_lightning.env_rules import EnvRules
 from bc_lightning.data.protocol import Protocol
 from bc_lightning.evaluation.algorithm1 import (
     Condition,
@@ -18,7 +19,7 @@ from bc_lightning.evaluation.algorithm1 import (
     evaluate,
 )
 
-COND = Condition(name="interpolatory", episodes=8, conditions=((0, 2), (20, 1)), seed=777, max_steps=300)
+COND = Condition(name="interpolatory", episodes=8, conditions=((0, 2), (20, 1)), seed=777, rules=EnvRules(max_steps=300))
 
 
 class UniformImitator:
@@ -56,7 +57,7 @@ def test_majority_baseline_is_a_constant_imitator_scored_like_the_others(breakou
         def predict_actions(self, obs):
             return torch.full((len(obs),), self.a, dtype=torch.int64)
 
-    cond = Condition(name="interpolatory", episodes=4, conditions=((0, 1), (20, 1)), seed=778, max_steps=150)
+    cond = Condition(name="interpolatory", episodes=4, conditions=((0, 1), (20, 1)), seed=778, rules=EnvRules(max_steps=150))
     first = evaluate(breakout_player, {"self": PlayerAsImitator(breakout_player)}, "Breakout", cond, n_envs=4)["self"]
     base = first["majority_baseline"]
     conf = np.array(first["confusion"])
@@ -100,7 +101,7 @@ def test_report_headline_counts_games_like_the_paper(tmp_path):
 @pytest.mark.slow
 def test_random_imitator_scores_near_chance(breakout_player):
     """A uniform imitator matches the player 1/n of the time whatever the player's action frequencies."""
-    cond = Condition(name="extrapolatory", episodes=12, conditions=((0, 1),), seed=99, max_steps=300)
+    cond = Condition(name="extrapolatory", episodes=12, conditions=((0, 1),), seed=99, rules=EnvRules(max_steps=300))
     r = evaluate(breakout_player, {"rand": UniformImitator(1)}, "Breakout", cond, n_envs=6)["rand"]
     conf = np.array(r["confusion"])
     freq = conf.sum(1) / conf.sum()
@@ -132,7 +133,7 @@ def test_vae_scores_do_not_depend_on_envs_neighbours_or_global_rng(breakout_play
     torch.manual_seed(0)
     model = CombinedVAE(n_actions=4, game="Breakout")  # untrained: its actions hinge on the sampled z
     others = {"separate": SeparateVAE(n_actions=4, game="Breakout"), "cnn": CNNImitator(n_actions=4, game="Breakout")}
-    cond = Condition(name="interpolatory", episodes=6, conditions=((0, 2), (20, 1)), seed=777, max_steps=120)
+    cond = Condition(name="interpolatory", episodes=6, conditions=((0, 2), (20, 1)), seed=777, rules=EnvRules(max_steps=120))
 
     def accs(imitators, n_envs, name="combined"):
         before = torch.get_rng_state()

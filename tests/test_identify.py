@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
 
+from bc_lightning.env_rules import EnvRules
 from bc_lightning import conf_dir
 
 from .test_train import DATA, cache  # noqa: F401 - the shared fixture
@@ -103,7 +104,7 @@ def test_imitator_driver_with_the_player_as_its_own_imitator(breakout_player, tm
     from bc_lightning.evaluation.algorithm1 import Condition, PlayerAsImitator, evaluate
     from bc_lightning.report import write_report
 
-    cond = Condition(name="interpolatory", episodes=3, conditions=((0, 2), (20, 1)), seed=4242, max_steps=150)
+    cond = Condition(name="interpolatory", episodes=3, conditions=((0, 2), (20, 1)), seed=4242, rules=EnvRules(max_steps=150))
     own = evaluate(breakout_player, {"x": PlayerAsImitator(breakout_player)}, "Breakout", cond, n_envs=3)["x"]
     res = evaluate(breakout_player, {"self": PlayerAsImitator(breakout_player)}, "Breakout", cond, n_envs=3,
                    driver="imitator", full_games=1)["self"]
@@ -144,7 +145,7 @@ def test_a_sampling_clone_drives_the_same_whatever_the_batch_or_global_rng(break
     torch.manual_seed(0)
     vae = CombinedVAE(4, "Breakout").eval()
     assert vae.noise_dim > 0
-    cond = Condition(name="interpolatory", episodes=3, conditions=((0, 2), (20, 1)), seed=4242, max_steps=60)
+    cond = Condition(name="interpolatory", episodes=3, conditions=((0, 2), (20, 1)), seed=4242, rules=EnvRules(max_steps=60))
     runs = []
     for n_envs, rng_seed in ((3, 1), (2, 99)):
         torch.manual_seed(rng_seed)

@@ -18,6 +18,7 @@ import pytest
 import torch
 from torch import nn
 
+from bc_lightning.env_rules import EnvRules
 from bc_lightning.envs import make_sb3_vec_env
 from bc_lightning.players import PlayerLoadError, load_embedded, load_file, load_player, load_policy, player_record
 from bc_lightning.players.sources import EMBEDDED_DIR
@@ -128,7 +129,7 @@ def test_embedded_dataset_bytes_unchanged(tmp_path, game, trajectories):
     from bc_lightning.data.dataset_builder import ensure_dataset
     from bc_lightning.data.protocol import Protocol
 
-    protocol = Protocol(trajectories=trajectories, conditions=((0, 4), (30, 1), (45, 1)), max_steps=300)
+    protocol = Protocol(trajectories=trajectories, conditions=((0, 4), (30, 1), (45, 1)), rules=EnvRules(max_steps=300))
     path = EMBEDDED_DIR / f"{game}.zip"
     roots = {}
     for label, player in (("old", load_player(path, game, trust_pickle=True, name=f"embedded-ppo-{game}")),

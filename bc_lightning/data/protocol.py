@@ -4,12 +4,18 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from bc_lightning.env_rules import PAPER_RULES, EnvRules
 from bc_lightning.rollout import EpisodeSpec
+
+
+def rules_from_config(cfg) -> EnvRules:
+    """The :class:`EnvRules` of a config node with ``sticky_p``, ``terminal_on_life_loss`` and ``max_steps``
+    (``data.protocol`` or an ``eval.<condition>``)."""
+    return EnvRules(float(cfg.sticky_p), bool(cfg.terminal_on_life_loss), int(cfg.max_steps))
 
 
 def derive_seed(*keys: int) -> int:
@@ -32,9 +38,7 @@ class Protocol:
 
     trajectories: int = 300
     conditions: tuple[tuple[int, int], ...] = ((0, 4), (75, 1), (100, 1))
-    sticky_p: float = PAPER_RULES.sticky_p
-    terminal_on_life_loss: bool = PAPER_RULES.terminal_on_life_loss
-    max_steps: int = PAPER_RULES.max_steps
+    rules: EnvRules = PAPER_RULES
     seed: int = 0
     _cycle: tuple[int, ...] = field(init=False, repr=False, compare=False)
 
@@ -50,16 +54,9 @@ class Protocol:
         return cls(
             trajectories=int(cfg.trajectories),
             conditions=tuple((int(c[0]), int(c[1])) for c in cfg.conditions),
-            sticky_p=float(cfg.sticky_p),
-            terminal_on_life_loss=bool(cfg.terminal_on_life_loss),
-            max_steps=int(cfg.max_steps),
+            rules=rules_from_config(cfg),
             seed=int(cfg.seed),
         )
-
-    @property
-    def rules(self) -> EnvRules:
-        """The environment's rules its trajectories are played under."""
-        return EnvRules(self.sticky_p, self.terminal_on_life_loss, self.max_steps)
 
     def random_actions(self, index: int) -> int:
         return self._cycle[index % len(self._cycle)]
@@ -71,11 +68,13 @@ class Protocol:
         return [self.spec(i) for i in range(self.trajectories if n is None else n)]
 
     def identity(self) -> dict:
-        """Everything that changes a trajectory's content; the count is left out on purpose."""
-        d = asdict(self)
-        d.pop("trajectories")
-        d["conditions"] = [list(c) for c in self.conditions]
-        return d
+        """Everything that changes a trajectory's content; the count is left out on purpose.
+
+        The rules are spelled flat (``sticky_p``, ``terminal_on_life_loss``, ``max_steps``), as
+        every dataset's name and manifest has recorded them since the first.
+        """
+        return {"conditions": [list(c) for c in self.conditions], **self.rules.as_dict(), "seed": self.seed,
+                "_cycle": list(self._cycle)}
 
     def digest(self) -> str:
         return hashlib.sha256(json.dumps(self.identity(), sort_keys=True).encode()).hexdigest()[:10]

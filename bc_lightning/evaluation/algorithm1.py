@@ -22,8 +22,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from bc_lightning.data.protocol import Protocol
-from bc_lightning.env_rules import PAPER_RULES
+from bc_lightning.data.protocol import Protocol, rules_from_config
+from bc_lightning.env_rules import PAPER_RULES, EnvRules
 from bc_lightning.vector_env import make_vec_env
 from bc_lightning.games import n_actions
 from bc_lightning.players.player_interface import Player, check_player_fits
@@ -47,22 +47,18 @@ class Condition:
     episodes: int
     conditions: tuple[tuple[int, int], ...]
     seed: int
-    sticky_p: float = PAPER_RULES.sticky_p
-    terminal_on_life_loss: bool = PAPER_RULES.terminal_on_life_loss
-    max_steps: int = PAPER_RULES.max_steps
+    rules: EnvRules = PAPER_RULES
 
     @classmethod
     def from_config(cls, cfg) -> Condition:
         return cls(
             name=str(cfg.name), episodes=int(cfg.episodes),
             conditions=tuple((int(c[0]), int(c[1])) for c in cfg.conditions), seed=int(cfg.seed),
-            sticky_p=float(cfg.sticky_p), terminal_on_life_loss=bool(cfg.terminal_on_life_loss),
-            max_steps=int(cfg.max_steps),
+            rules=rules_from_config(cfg),
         )
 
     def protocol(self) -> Protocol:
-        return Protocol(trajectories=self.episodes, conditions=self.conditions, sticky_p=self.sticky_p,
-                        terminal_on_life_loss=self.terminal_on_life_loss, max_steps=self.max_steps, seed=self.seed)
+        return Protocol(trajectories=self.episodes, conditions=self.conditions, rules=self.rules, seed=self.seed)
 
 
 def check_seeds(cond: Condition, training_seeds: Iterable[int], *, force: bool = False) -> None:
@@ -238,7 +234,7 @@ def _evaluate_imitator_driven(player: Player, imitators: Mapping[str, torch.nn.M
         raise ValueError("an imitator may not be named 'player' when the imitator drives: rename it")
     # ``run``: evaluate's n_envs, workers, training_seeds and force, passed on unchanged.
     own = evaluate(player, {"player": PlayerAsImitator(player)}, game, cond, **run)["player"]
-    scores = (lambda p: score_player(p, game, episodes=full_games, seed=cond.seed, max_steps=cond.max_steps)
+    scores = (lambda p: score_player(p, game, episodes=full_games, seed=cond.seed, max_steps=cond.rules.max_steps)
               if full_games else np.array([np.nan]))
     player_full = scores(player)
     out = {}

@@ -219,7 +219,7 @@ def run_identification(cfg: DictConfig) -> dict:
 
     # ---- 4-5. scores and identification
     t0 = time.time()
-    sticky = float(held_cond.sticky_p)
+    sticky = float(held_cond.rules.sticky_p)
     scores = {m: {n: [] for n in [*lengths, FULL]} for m in METHODS}
     truth, traj_len = [], []
     uni = [unigram_logp(f, na, 1)[0] for f in freqs]
