@@ -124,21 +124,19 @@ def fit(cfg: DictConfig, dm, out_dir: Path, ckpt_path: str | None = None, starte
     return trainer, model, callbacks
 
 
-def train(cfg: DictConfig) -> dict:
-    """Run the whole pipeline for one (game, model) and return the metrics dict."""
-    check_train(cfg)  # every value, before any heavy import or expensive work
+def _prepare_run(cfg: DictConfig) -> tuple[str, Path, str | None]:
+    """``(game, run folder, checkpoint to resume)``: seeds, threads and the bf16 warning set, the
+    checkpoint checked, all before any expensive work."""
     import lightning as L
     import torch
-    from hydra.utils import instantiate
 
-    from bc_lightning.callbacks import ResumeState
+    from bc_lightning.checkpoint_io import check_checkpoint
     from bc_lightning.cpu_bf16 import warn_if_bf16_is_slow
     from bc_lightning.games import check_game
 
-    t0 = time.time()
     game = check_game(cfg.game.name)
     out_dir = Path(cfg.paths.output_dir)
-    ckpt_path = _resolve_ckpt(cfg.get("ckpt_path"), out_dir)  # before any expensive work
+    ckpt_path = _resolve_ckpt(cfg.get("ckpt_path"), out_dir)
     log.info("run folder: %s", out_dir)
     L.seed_everything(cfg.seed, workers=True)
     if cfg.get("torch_threads"):
@@ -146,49 +144,67 @@ def train(cfg: DictConfig) -> dict:
         torch.set_num_threads(int(cfg.torch_threads))
     on_cpu = cfg.trainer.get("accelerator", "auto") == "cpu" or not torch.cuda.is_available()
     warn_if_bf16_is_slow(str(cfg.trainer.precision), "trainer.precision", on_cpu=on_cpu, fp32="32-true")
-
-    from bc_lightning.checkpoint_io import check_checkpoint
-    from bc_lightning.data.datamodule_factory import build_datamodule
-    from bc_lightning.players import PlayerLoadError, player_record
-
     check_checkpoint(ckpt_path)  # before the player, the data and the model: a bad file fails at once
+    return game, out_dir, ckpt_path
+
+
+def _player_or_skip(cfg: DictConfig, game: str, out_dir: Path):
+    """``(player, None)``, or with ``skip_missing_player`` and no player ``(None, the skipped results)``.
+
+    Table III over all games: a game without a player is listed, never silently substituted.
+    """
+    from hydra.utils import instantiate
+
+    from bc_lightning.models import MODELS
+    from bc_lightning.players import PlayerLoadError
 
     try:
-        player = instantiate(cfg.player)
+        return instantiate(cfg.player), None
     except Exception as e:  # Hydra wraps the loader's error
         cause = e if isinstance(e, PlayerLoadError) else e.__cause__
         if not (cfg.get("skip_missing_player") and isinstance(cause, PlayerLoadError)):
             raise
-        # Table III over all games: a game without a player is listed, never silently substituted.
-        log.warning("skipping %s: %s", game, cause)
-        from bc_lightning.models import MODELS
+    log.warning("skipping %s: %s", game, cause)
+    model_name = next((k for k, v in MODELS.items() if cfg.model._target_.endswith("." + v.__name__)), "?")
+    results = {"game": game, "model": model_name, "status": "skipped: no player", "reason": str(cause)}
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_results_json(out_dir / "results.json", results)
+    return None, results
 
-        model_name = next((k for k, v in MODELS.items() if cfg.model._target_.endswith("." + v.__name__)), "?")
-        results = {"game": game, "model": model_name, "status": "skipped: no player",
-                   "reason": str(cause)}
-        out_dir.mkdir(parents=True, exist_ok=True)
-        write_results_json(out_dir / "results.json", results)
-        return results
-    dm, data_info = build_datamodule(cfg, player)
-    log.info("dataset: %s (%d train / %d val trajectories)", data_info["dataset_dir"], len(dm.train_idx), len(dm.val_idx))
-    trainer, model, callbacks = fit(cfg, dm, out_dir, ckpt_path=ckpt_path, started_at=t0)
-    if trainer is None:
-        # Resuming a finished run must never replace its results with emptier ones.
-        log.info("%s is complete for %s: nothing to resume", out_dir / "results.json", ckpt_path)
-        return read_results_json(out_dir / "results.json")
-    clock = next((c for c in callbacks if isinstance(c, ResumeState)), None)
 
+def _fit_metrics(trainer, out_dir: Path, ckpt_path: str | None) -> dict:
+    """The trainer's scalar metrics; a resumed run keeps those of the epochs before the resume."""
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items() if v.numel() == 1}
     prev_p = out_dir / "results.json"
     if ckpt_path is not None and prev_p.is_file():
-        try:  # training metrics of the epochs before the resume stay known
+        try:
             metrics = {**(json.loads(prev_p.read_text()).get("metrics") or {}), **metrics}
         except json.JSONDecodeError:
             pass
-    ckpts = [c for c in callbacks if isinstance(c, L.pytorch.callbacks.ModelCheckpoint)]
+    return metrics
+
+
+def _checkpoint_record(callbacks, out_dir: Path) -> tuple[dict, float | None]:
+    """``({"best": path, "last": path}, best val/acc)`` from the run's two ModelCheckpoints."""
+    from lightning.pytorch.callbacks import ModelCheckpoint
+
+    ckpts = [c for c in callbacks if isinstance(c, ModelCheckpoint)]
     ckpt_cb = next((c for c in ckpts if c.monitor), None)      # best by val/acc
     last_cb = next((c for c in ckpts if not c.monitor), None)  # end of the latest epoch
     best = float(ckpt_cb.best_model_score) if ckpt_cb is not None and ckpt_cb.best_model_score is not None else None
+    last = out_dir / "checkpoints" / "last.ckpt"
+    return {"best": ckpt_cb.best_model_path if ckpt_cb else None,
+            "last": str(last) if last.is_file() else (last_cb.best_model_path if last_cb else None)}, best
+
+
+def _results_record(cfg: DictConfig, game: str, trainer, model, callbacks, player, dm, data_info: dict,
+                    metrics: dict, out_dir: Path, t0: float) -> dict:
+    """The run's ``results.json`` content (before the version stamp): what was trained, on what, how well."""
+    from bc_lightning.callbacks import ResumeState
+    from bc_lightning.players import player_record
+
+    clock = next((c for c in callbacks if isinstance(c, ResumeState)), None)
+    checkpoints, best = _checkpoint_record(callbacks, out_dir)
     results = {
         "game": game,
         "model": str(model.hparams.get("model_name", type(model).__name__)),
@@ -202,11 +218,7 @@ def train(cfg: DictConfig) -> dict:
         "wall_time_s": round(clock.wall_time_s if clock is not None else time.time() - t0, 1),
         "segments": clock.segments if clock is not None else 1,
         "generation": {k: data_info[k] for k in ("generated", "generated_steps", "wall_time_s")},
-        "checkpoints": {
-            "best": ckpt_cb.best_model_path if ckpt_cb else None,
-            "last": str(out_dir / "checkpoints" / "last.ckpt") if (out_dir / "checkpoints" / "last.ckpt").is_file()
-            else (last_cb.best_model_path if last_cb else None),
-        },
+        "checkpoints": checkpoints,
         "seed": int(cfg.seed),
         "label": _label(cfg, player),
         "metrics": metrics,
@@ -221,6 +233,28 @@ def train(cfg: DictConfig) -> dict:
     # Algorithm-1 evaluation callbacks leave their results on the trainer.
     for c in callbacks:
         results.update(getattr(c, "results", None) or {})
+    return results
+
+
+def train(cfg: DictConfig) -> dict:
+    """Run the whole pipeline for one (game, model) and return the metrics dict."""
+    check_train(cfg)  # every value, before any heavy import or expensive work
+    from bc_lightning.data.datamodule_factory import build_datamodule
+
+    t0 = time.time()
+    game, out_dir, ckpt_path = _prepare_run(cfg)
+    player, skipped = _player_or_skip(cfg, game, out_dir)
+    if skipped is not None:
+        return skipped
+    dm, data_info = build_datamodule(cfg, player)
+    log.info("dataset: %s (%d train / %d val trajectories)", data_info["dataset_dir"], len(dm.train_idx), len(dm.val_idx))
+    trainer, model, callbacks = fit(cfg, dm, out_dir, ckpt_path=ckpt_path, started_at=t0)
+    if trainer is None:
+        # Resuming a finished run must never replace its results with emptier ones.
+        log.info("%s is complete for %s: nothing to resume", out_dir / "results.json", ckpt_path)
+        return read_results_json(out_dir / "results.json")
+    metrics = _fit_metrics(trainer, out_dir, ckpt_path)
+    results = _results_record(cfg, game, trainer, model, callbacks, player, dm, data_info, metrics, out_dir, t0)
     if trainer.is_global_zero:
         if trainer.logger is not None and hasattr(trainer.logger, "log_hyperparams"):
             trainer.logger.log_hyperparams(run_hparams(cfg, results), hparams_metrics(results))
