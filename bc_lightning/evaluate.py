@@ -70,6 +70,25 @@ def _say_what_was_kept(out_dir: Path, done: list[str], left: list[str]) -> None:
         log.warning("interrupted before any condition finished: nothing kept")
 
 
+def _load_imitators(cfg: DictConfig, game: str) -> tuple[dict, dict, dict]:
+    """``(imitators, paths, provenance)`` by name (``cnn``, ``cnn_2``, ...), every file loaded before play."""
+    from bc_lightning.games import n_actions
+    from bc_lightning.models import checkpoint_provenance, load_imitator
+    from bc_lightning.models.shipped import resolve_imitator_path
+
+    imitators, paths, prov = {}, {}, {}
+    given = [resolve_imitator_path(str(c), game) for c in cfg.checkpoints]
+    for p in [os.path.abspath(os.path.expanduser(c)) for c in given]:
+        m = load_imitator(p, game=game, n_actions=n_actions(game))
+        base = name = str(m.hparams.get("model_name"))
+        k = 2
+        while name in imitators:
+            name, k = f"{base}_{k}", k + 1
+        imitators[name], paths[name], prov[name] = m, str(p), checkpoint_provenance(p)
+        log.info("%s: %s weights (epoch %s) from %s", name, prov[name]["weights"], prov[name]["epoch"], p)
+    return imitators, paths, prov
+
+
 def evaluate_checkpoints(cfg: DictConfig) -> dict:
     check_evaluate(cfg)  # every value, before any heavy import or expensive work
     from hydra.utils import instantiate
@@ -82,24 +101,12 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
         summary_row,
         write_per_episode_csv,
     )
-    from bc_lightning.games import action_labels, check_game, n_actions
-    from bc_lightning.models import checkpoint_provenance, load_imitator
-    from bc_lightning.models.shipped import resolve_imitator_path
+    from bc_lightning.games import action_labels, check_game
     from bc_lightning.players import player_record
 
     game = check_game(cfg.game.name)
     log.info("run folder: %s", cfg.paths.output_dir)
-    imitators, paths, prov = {}, {}, {}
-    given = [resolve_imitator_path(str(c), game) for c in cfg.checkpoints]
-    for p in [os.path.abspath(os.path.expanduser(c)) for c in given]:  # all checked before play
-        m = load_imitator(p, game=game, n_actions=n_actions(game))
-        name = str(m.hparams.get("model_name"))
-        k = 2
-        base = name
-        while name in imitators:
-            name, k = f"{base}_{k}", k + 1
-        imitators[name], paths[name], prov[name] = m, str(p), checkpoint_provenance(p)
-        log.info("%s: %s weights (epoch %s) from %s", name, prov[name]["weights"], prov[name]["epoch"], p)
+    imitators, paths, prov = _load_imitators(cfg, game)
     player = instantiate(cfg.player)
     seeds = training_seeds(cfg, player)
     out_dir = Path(cfg.paths.output_dir)
