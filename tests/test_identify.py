@@ -119,12 +119,13 @@ def test_imitator_driver_with_the_player_as_its_own_imitator(breakout_player, tm
         evaluate(breakout_player, {}, "Breakout", cond, driver="clone")
     # results.json carries clone_score; the report puts it in its own column, Algorithm 1's row untouched.
     from bc_lightning.evaluation.algorithm1 import summary_row
+    from bc_lightning.results_format import write_results_json
 
     # One evaluation with the player driving (Algorithm 1) and one with the clone driving, of the same weights.
     for sub, r in (("player_drives", own), ("clone_drives", res)):
         (tmp_path / sub).mkdir()
-        (tmp_path / sub / "results.json").write_text(json.dumps({"game": "Breakout", "player": {"name": "p"}, "imitators": {
-            "cnn": {"model": "cnn", "weights": "best", "interpolatory": summary_row(r)}}}))
+        write_results_json(tmp_path / sub / "results.json", {"game": "Breakout", "player": {"name": "p"}, "imitators": {
+            "cnn": {"model": "cnn", "weights": "best", "interpolatory": summary_row(r)}}})
     text = write_report(tmp_path)[0].read_text()
     assert "Clone score vs player (first life / full game)" in text
     want = f"{s['first_life_mean']:.1f} vs {s['player_first_life_mean']:.1f} / {s['full_game_mean']:.1f} vs"
