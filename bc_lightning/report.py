@@ -156,24 +156,10 @@ def collect(root: Path, weights: str = "best") -> tuple[list[dict], list[str]]:
         row = {"game": game, "model": model, "weights": e["weights"], "epoch": e.get("epoch"),
                "checkpoint": portable_path(e["checkpoint"], root) if e["checkpoint"] else None,
                "eval_source": e["source"], "player": e["player"]}
-        for c in ("interpolatory", "extrapolatory"):
-            v = e["entry"].get(c)
-            if isinstance(v, dict):
-                row[f"{c}_mean"] = 100 * v["mean"]
-                row[f"{c}_se2"] = 100 * v["se2"]
-                row[f"{c}_episodes"] = v["episodes"]
-                row.update(_baseline(v, c))
-                if isinstance(row.get(f"{c}_majority_action"), int) and game in GAMES:
-                    row[f"{c}_majority_action"] = action_labels(game)[row[f"{c}_majority_action"]]
+        row.update(_condition_cells(e["entry"], game))
         labels = []
         if run is not None:
-            r = run["results"]
-            row["train_source"] = run["source"]
-            for k in ("train_samples", "val_samples", "train_trajectories"):
-                if k in (r.get("dataset") or {}):
-                    row[k] = r["dataset"][k]
-            if r.get("val_acc_best") is not None:
-                row["val_acc_best"] = 100 * r["val_acc_best"]
+            row.update(_training_cells(run))
             # Training and evaluation each name their own departures from the paper; keep both.
             labels.append(run["label"])
         else:
@@ -181,19 +167,7 @@ def collect(root: Path, weights: str = "best") -> tuple[list[dict], list[str]]:
                          "the row has no training counts")
         labels.append(e["label"])
         if clones:
-            # The clone drove: its scores go beside the player's; its agreement, measured on the
-            # clone's own states, never replaces Algorithm 1's (nor does its label join the row's).
-            c_e = clones[0]
-            row["clone_source"] = c_e["source"]
-            for c in ("interpolatory", "extrapolatory"):
-                v = c_e["entry"].get(c)
-                if isinstance(v, dict) and isinstance(v.get("clone_score"), dict):
-                    sc = v["clone_score"]
-                    row[f"{c}_clone_first_life"] = sc["first_life_mean"]
-                    row[f"{c}_player_first_life"] = sc["player_first_life_mean"]
-                    row["clone_full_game"] = sc["full_game_mean"]
-                    row["player_full_game"] = sc["player_full_game_mean"]
-                    row[f"{c}_imitator_driven_mean"] = 100 * v["mean"]
+            row.update(_clone_cells(clones[0]))
         row["label"] = join_label(dict.fromkeys(x for lab in labels for x in label_parts(lab))) or ""
         rows.append(row)
     covered = {(r["game"], r["model"]) for r in rows}
@@ -203,6 +177,52 @@ def collect(root: Path, weights: str = "best") -> tuple[list[dict], list[str]]:
     order = list(MODELS)
     rows.sort(key=lambda r: (r["game"] or "", order.index(r["model"]) if r["model"] in order else 9))
     return rows, warns
+
+
+def _condition_cells(entry: dict, game: str) -> dict:
+    """Algorithm 1's cells of one evaluation: accuracy ± 2 SE, episodes and the majority baseline per condition."""
+    row: dict = {}
+    for c in ("interpolatory", "extrapolatory"):
+        v = entry.get(c)
+        if isinstance(v, dict):
+            row[f"{c}_mean"] = 100 * v["mean"]
+            row[f"{c}_se2"] = 100 * v["se2"]
+            row[f"{c}_episodes"] = v["episodes"]
+            row.update(_baseline(v, c))
+            if isinstance(row.get(f"{c}_majority_action"), int) and game in GAMES:
+                row[f"{c}_majority_action"] = action_labels(game)[row[f"{c}_majority_action"]]
+    return row
+
+
+def _training_cells(run: dict) -> dict:
+    """The training run's cells: its source, the dataset's counts and the best validation accuracy."""
+    r = run["results"]
+    row = {"train_source": run["source"]}
+    for k in ("train_samples", "val_samples", "train_trajectories"):
+        if k in (r.get("dataset") or {}):
+            row[k] = r["dataset"][k]
+    if r.get("val_acc_best") is not None:
+        row["val_acc_best"] = 100 * r["val_acc_best"]
+    return row
+
+
+def _clone_cells(c_e: dict) -> dict:
+    """The clone's own scores beside the player's, from an evaluation with the clone driving.
+
+    Its agreement, measured on the clone's own states, never replaces Algorithm 1's (nor does its
+    label join the row's).
+    """
+    row = {"clone_source": c_e["source"]}
+    for c in ("interpolatory", "extrapolatory"):
+        v = c_e["entry"].get(c)
+        if isinstance(v, dict) and isinstance(v.get("clone_score"), dict):
+            sc = v["clone_score"]
+            row[f"{c}_clone_first_life"] = sc["first_life_mean"]
+            row[f"{c}_player_first_life"] = sc["player_first_life_mean"]
+            row["clone_full_game"] = sc["full_game_mean"]
+            row["player_full_game"] = sc["player_full_game_mean"]
+            row[f"{c}_imitator_driven_mean"] = 100 * v["mean"]
+    return row
 
 
 def _baseline(v: dict, c: str) -> dict:
