@@ -132,17 +132,20 @@ def check_protocol(cfg: DictConfig, key: str, count: str, unit: str) -> None:
     """A data protocol (``count``: 'trajectories') or an evaluation condition (``count``: 'episodes')."""
     check_int(cfg, f"{key}.{count}", 1, hint=f" (the paper uses 300 {count})")
     check_conditions(cfg, f"{key}.conditions")
+    _check_rule_values(cfg, key, unit)
+    check_int(cfg, f"{key}.seed", 0)
+
+
+def _check_rule_values(cfg: DictConfig, key: str, unit: str) -> None:
+    """The three rule values under ``key`` (``rules``, ``data.protocol`` or ``eval.<condition>``)."""
     check_float(cfg, f"{key}.sticky_p", 0.0, 1.0, hi_open=True, hint=" (the paper's 0.25)")
     check_bool(cfg, f"{key}.terminal_on_life_loss")
     check_int(cfg, f"{key}.max_steps", 1, hint=f" (recorded steps per {unit}; the paper caps at {PAPER_RULES.max_steps})")
-    check_int(cfg, f"{key}.seed", 0)
 
 
 def check_rules(cfg: DictConfig) -> None:
     """``rules.*`` (conf/rules), which the protocol and the conditions take: named as the user typed them."""
-    check_float(cfg, "rules.sticky_p", 0.0, 1.0, hi_open=True, hint=" (the paper's 0.25)")
-    check_bool(cfg, "rules.terminal_on_life_loss")
-    check_int(cfg, "rules.max_steps", 1, hint=f" (recorded steps per episode; the paper caps at {PAPER_RULES.max_steps})")
+    _check_rule_values(cfg, "rules", "episode")
 
 
 def check_data(cfg: DictConfig, *, training: bool) -> None:

@@ -25,6 +25,7 @@ from bc_lightning.models.latent import (  # noqa: F401
     action_groups,
     decode,
     latent_means,
+    latent_prior,
     stack_grid,
     synthetic_frames_figure,
     traversal_figure,
@@ -81,8 +82,7 @@ def empirical_prior(cfg: DictConfig, model) -> tuple[np.ndarray, np.ndarray, int
         return np.asarray(prior["mean"]), np.asarray(prior["cov"]), int(prior["samples"])
     cfg = with_training_data(cfg)
     dm, _ = build_datamodule(cfg, instantiate(cfg.player))
-    zm = latent_means(model, dm.train_dataloader(), cfg.max_encode)
-    return zm.mean(0), np.cov(zm, rowvar=False), len(zm)
+    return latent_prior(latent_means(model, dm.train_dataloader(), cfg.max_encode))
 
 
 def synthesize(cfg: DictConfig) -> dict:

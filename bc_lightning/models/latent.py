@@ -42,6 +42,11 @@ def latent_means(model, loader, max_samples: int | None) -> np.ndarray:
     return z[:max_samples] if max_samples else z
 
 
+def latent_prior(zm: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """The empirical prior of latent means ``zm`` float64 (M, d): (mean (d,), covariance (d, d), M)."""
+    return zm.mean(0), np.cov(zm, rowvar=False), len(zm)
+
+
 @torch.no_grad()
 def decode(model, z: np.ndarray, batch: int = 256) -> tuple[np.ndarray, np.ndarray]:
     """Latents (N, d) -> (frames float32 (N, 4, 84, 84) in [0, 1], action probabilities (N, n_actions))."""

@@ -22,8 +22,9 @@ import torch
 from omegaconf import OmegaConf
 
 from bc_lightning.checkpoint_io import load_checkpoint
+from bc_lightning.data.store import atomic_write_json
 from bc_lightning.models import load_imitator
-from bc_lightning.models.latent import latent_means
+from bc_lightning.models.latent import latent_means, latent_prior
 from bc_lightning.models.shipped import EMBEDDED_IMITATORS_DIR, write_shipped_weights
 from bc_lightning.recorded_paths import portable_path, resolve_recorded_path
 from bc_lightning.utils import sha256_file
@@ -88,7 +89,7 @@ def ship(run: Path, result: Path, which: str = "best", out_dir: Path = EMBEDDED_
     rec = dm.reader.records[first]
     sample = {name: fixed_noise_correct(m, trajectory_batches(dm.reader, first))[0] for name, m in
               (("float32", full), ("float16", shipped))}
-    zm = latent_means(shipped, dm.train_dataloader(), None) if hasattr(shipped, "decoder") else None
+    prior = latent_prior(latent_means(shipped, dm.train_dataloader(), None)) if hasattr(shipped, "decoder") else None
     card = {
         "name": stem,
         "game": hp["game"],
@@ -110,10 +111,10 @@ def ship(run: Path, result: Path, which: str = "best", out_dir: Path = EMBEDDED_
         "sample": {"trajectory": int(first), "length": int(rec["length"]), "frames_sha256": rec["frames_sha256"],
                    "labels_sha256": rec["labels_sha256"], "correct": sample},
     }
-    if zm is not None:
-        card["latent_prior"] = {"samples": len(zm), "mean": zm.mean(0).tolist(),
-                                "cov": np.cov(zm, rowvar=False).tolist()}
-    npz.with_suffix(".json").write_text(json.dumps(card, indent=1) + "\n")
+    if prior is not None:
+        mean, cov, n = prior
+        card["latent_prior"] = {"samples": n, "mean": mean.tolist(), "cov": cov.tolist()}
+    atomic_write_json(npz.with_suffix(".json"), card)  # whole or not at all, as the weights
     return card
 
 
