@@ -81,7 +81,7 @@ print("imitator:", ckpt, "| prior:", "fitted on " + dataset if dataset else f"it
 from bc_lightning.data.store import DatasetReader
 from bc_lightning.data.datamodule import StackDataset
 from bc_lightning.models import load_imitator
-from bc_lightning.models.latent import decode, action_groups
+from bc_lightning.models.latent import decode, action_groups, latent_prior
 from bc_lightning.games import action_labels
 model = load_imitator(ckpt)
 labels = action_labels(model.hparams["game"])
@@ -92,7 +92,7 @@ if dataset:
     idx = np.random.default_rng(0).permutation(len(ds))[:2000]
     with torch.no_grad():
         zm = model.encoder(model.scale(ds[idx][0]))[0].double().numpy()
-    mu, sigma = zm.mean(0), np.cov(zm, rowvar=False)
+    mu, sigma, _ = latent_prior(zm)
 else:
     mu, sigma = np.asarray(prior["mean"]), np.asarray(prior["cov"])
 print(model.hparams["game"], "| groups:", action_groups(labels))'''),
