@@ -22,6 +22,7 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from bc_lightning.env_rules import PAPER_RULES
+from bc_lightning.players.play_mode import PlayMode
 from bc_lightning.utils import not_a_file
 
 #: Exit code of an error the project expects (a bad value, a bad file), as argparse uses.
@@ -240,6 +241,12 @@ def check_player_cfg(cfg: DictConfig) -> None:
         if why := not_a_file(str(path)):
             raise ConfigError(f"player.path={path!r} is invalid: {why}. Give the path of an SB3 agent .zip or SB2 "
                               "zoo .pkl file.")
+    # The play mode's own checks (PlayMode.__post_init__), before the player file is read.
+    try:
+        PlayMode.from_args(*(OmegaConf.select(cfg, f"player.{k}", default=None) for k in ("policy", "temperature",
+                                                                                        "epsilon")))
+    except (ValueError, TypeError) as e:
+        raise ConfigError(str(e)) from None
     pin = OmegaConf.select(cfg, "player.sha256", default=None)
     if pin is not None and not re.fullmatch(r"[0-9a-fA-F]{64}", str(pin)):
         raise ConfigError(f"player.sha256={pin!r} is invalid: a sha256 is 64 hex digits (sha256sum <file> prints it). "

@@ -152,10 +152,15 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
 
 def format_table(results: dict) -> str:
     conds = [c for c in ("interpolatory", "extrapolatory") if any(c in v for v in results["imitators"].values())]
-    head = "| imitator | weights | " + " | ".join(f"{c} (% ± 2SE)" for c in conds) + " | non-repeated | episodes | player score |"
-    lines = [head, "|" + "---|" * (len(conds) + 5)]
+    head = ("| imitator | weights | " + " | ".join(f"{c} (% ± 2SE)" for c in conds)
+            + " | ceiling % | accuracy / ceiling | KL nats/step | non-repeated | episodes | player score |")
+    lines = [head, "|" + "---|" * (len(conds) + 8)]
     for n, v in results["imitators"].items():
         cells = [f"{100 * v[c]['mean']:.1f} ± {100 * v[c]['se2']:.1f}" for c in conds]
+        cells += [" / ".join(fmt(v[c].get(k)) for c in conds) for k, fmt in (
+            ("ceiling_mean", lambda x: "—" if x is None else f"{100 * x:.1f}"),
+            ("accuracy_over_ceiling", lambda x: "—" if x is None else f"{x:.3f}"),
+            ("kl_mean", lambda x: "—" if x is None else f"{x:.3f}"))]
         nr = " / ".join(f"{100 * v[c]['nonrepeated_mean']:.1f}" for c in conds)
         eps = " / ".join(str(v[c]["episodes"]) for c in conds)
         score = " / ".join(f"{v[c]['player_score_mean']:.1f}" for c in conds)

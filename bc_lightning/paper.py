@@ -211,4 +211,9 @@ def protocol_deviations(cfg, *, training: bool = True, evaluation: bool = True, 
     p = player_deviation(cfg, player)
     if p:
         out.append(p)
+    play = getattr(player, "play", None)
+    if play is not None and not play.greedy:
+        how = (f"samples its actions at temperature {play.temperature:g}" if play.policy == "sample"
+               else f"acts epsilon-greedy with epsilon {play.epsilon:g}")
+        out.append(f"the player {how} (player.policy={play.policy}; paper: greedy)")
     return out

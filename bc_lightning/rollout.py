@@ -15,15 +15,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bc_lightning.envs import LockstepEnv
-from bc_lightning.players.player_interface import Player, act_keyed
+from bc_lightning.players.player_interface import Player, act_policy
 
 log = logging.getLogger(__name__)
 
 #: An observer maps the batch of observations uint8 (n_envs, 4, 84, 84) and the slots' keys
-#: int64 (n_envs, 2) to actions int64 (n_envs,). A key is (episode seed, step within the
-#: episode) for an active slot and (-1, -1) for an idle one, so that an observer that needs
+#: int64 (n_envs, 2) to actions int64 (n_envs,), or to (actions, log-probabilities float32
+#: (n_envs, A)) where it has a distribution (an imitator). A key is (episode seed, step within
+#: the episode) for an active slot and (-1, -1) for an idle one, so that an observer that needs
 #: randomness can derive it from the episode and step alone, never from the batch layout.
-Observer = Callable[[np.ndarray, np.ndarray], np.ndarray]
+Observer = Callable[[np.ndarray, np.ndarray], "np.ndarray | tuple[np.ndarray, np.ndarray]"]
 
 
 @dataclass(frozen=True)
@@ -44,6 +45,9 @@ class Episode:
     of each observation the player acted on, so the stack at step t is
     ``concat(prefix, frames)[t : t + 4]``. ``selected``/``taken``: int64; ``repeated``: bool;
     ``reward``: float32 raw; ``lives``: int16; ``extras[name]``: int64 per observer.
+    ``policy``/``network``: float32 (A,) per step, the distribution the selected action was drawn
+    from and the player network's softmax, recorded for a player that samples only (empty for a
+    greedy one). ``extra_logp[name]``: float32 (A,) per step, an observer's log-probabilities.
     """
 
     spec: EpisodeSpec
@@ -55,6 +59,9 @@ class Episode:
     reward: list[float] = field(default_factory=list)
     lives: list[int] = field(default_factory=list)
     extras: dict[str, list[int]] = field(default_factory=dict)
+    policy: list[np.ndarray] = field(default_factory=list)
+    network: list[np.ndarray] = field(default_factory=list)
+    extra_logp: dict[str, list[np.ndarray]] = field(default_factory=dict)
     truncated: bool = False
 
     def __len__(self) -> int:
@@ -71,6 +78,13 @@ class Episode:
         for k, v in self.extras.items():
             out[k] = np.asarray(v, np.int64)
         return out
+
+    def policy_array(self) -> np.ndarray | None:
+        """float32 (L, 2, A): per step the distribution drawn from, then the network's softmax;
+        ``None`` for a greedy player's episode."""
+        if not self.policy:
+            return None
+        return np.stack([np.stack(self.policy), np.stack(self.network)], axis=1).astype(np.float32)
 
 
 def rollout(
@@ -112,14 +126,21 @@ def rollout(
         selected = np.zeros(env.n_envs, np.int64)
         # Inactive slots hold stale observations; the batch keeps its size so that a slot's
         # result never depends on how many neighbours are still playing.
-        selected[:] = act_keyed(player, obs, keys)
+        decision = act_policy(player, obs, keys)
+        selected[:] = decision.actions
         extra = {k: f(obs, keys) for k, f in observers.items()}
         for i in active:
             ep = episodes[i]
             if keep_frames:
                 ep.frames.append(obs[i, -1].copy())
             ep.selected.append(int(selected[i]))
+            if decision.policy is not None:
+                ep.policy.append(decision.policy[i])
+                ep.network.append(decision.network[i])
             for k, v in extra.items():
+                if isinstance(v, tuple):
+                    v, logp = v
+                    ep.extra_logp.setdefault(k, []).append(logp[i])
                 ep.extras[k].append(int(v[i]))
         res = env.step(selected)
         steps += len(active)

@@ -310,7 +310,18 @@ def hparams_metrics(results: dict) -> dict:
         if isinstance(r, dict) and "mean" in r:
             out[f"hp/{c}_acc"] = r["mean"]
             out[f"hp/{c}_acc_nonrepeated"] = r["nonrepeated_mean"]
+            out[f"hp/{c}_ceiling"] = r.get("ceiling_mean")
+            out[f"hp/{c}_acc_over_ceiling"] = r.get("accuracy_over_ceiling")
+            out[f"hp/{c}_kl_nats"] = r.get("kl_mean")
     return {k: float(v) for k, v in out.items() if v is not None}
+
+
+def _pct(v: float | None) -> str:
+    return "—" if v is None else f"{100 * v:.1f}"
+
+
+def _num(v: float | None, digits: int) -> str:
+    return "—" if v is None else f"{v:.{digits}f}"
 
 
 def _log_eval_text(trainer, results: dict) -> None:
@@ -320,9 +331,11 @@ def _log_eval_text(trainer, results: dict) -> None:
     exp = getattr(trainer.logger, "experiment", None)
     if not rows or not hasattr(exp, "add_text"):
         return
-    lines = ["| condition | accuracy % ± 2SE | non-repeated % | episodes | player score |", "|---|---|---|---|---|"]
-    lines += [f"| {c} | {100 * r['mean']:.1f} ± {100 * r['se2']:.1f} | {100 * r['nonrepeated_mean']:.1f} | "
-              f"{r['episodes']} | {r['player_score_mean']:.1f} |" for c, r in rows]
+    lines = ["| condition | accuracy % ± 2SE | ceiling % | accuracy / ceiling | KL nats/step | non-repeated % | "
+             "episodes | player score |", "|---|---|---|---|---|---|---|---|"]
+    lines += [f"| {c} | {100 * r['mean']:.1f} ± {100 * r['se2']:.1f} | {_pct(r.get('ceiling_mean'))} | "
+              f"{_num(r.get('accuracy_over_ceiling'), 3)} | {_num(r.get('kl_mean'), 3)} | "
+              f"{100 * r['nonrepeated_mean']:.1f} | {r['episodes']} | {r['player_score_mean']:.1f} |" for c, r in rows]
     exp.add_text("eval/algorithm1", "\n".join(lines), global_step=trainer.global_step)
 
 
@@ -334,8 +347,11 @@ def format_summary(results: dict, out_dir: Path) -> str:
     for c in ("interpolatory", "extrapolatory"):
         r = results.get(c)
         if isinstance(r, dict) and "mean" in r:
+            ceiling = (f", ceiling {100 * r['ceiling_mean']:.1f}%, accuracy / ceiling {r['accuracy_over_ceiling']:.3f}"
+                       if "ceiling_mean" in r else "")
             summary[f"algorithm1_{c}"] = (f"{100 * r['mean']:.1f} ± {100 * r['se2']:.1f}% "
-                                          f"(non-repeated {100 * r['nonrepeated_mean']:.1f}%, {r['episodes']} episodes)")
+                                          f"(non-repeated {100 * r['nonrepeated_mean']:.1f}%{ceiling}, "
+                                          f"{r['episodes']} episodes)")
     lines = [json.dumps(summary, indent=2, ensure_ascii=False), f"results: {out_dir / 'results.json'}"]
     if (out_dir / "tensorboard").is_dir():
         lines.append(f"TensorBoard: tensorboard --logdir {shlex.quote(str(out_dir / 'tensorboard'))}")

@@ -13,7 +13,9 @@
 #   lane B, per game: Separate VAE (once lane A has generated that game's data), then, once lane A
 #           has trained that game's other two, the joint evaluation, the clone drives and the report.
 # Each game's results are the same bytes as when it runs alone: only the order of the runs changes.
-# Each game goes to outputs/table3_cpu/<Game>; OUT names the folder instead, for a single game.
+# Each game goes to $ROOT/<Game> (ROOT defaults to outputs/table3_cpu); OUT names the folder
+# instead, for a single game. A stochastic player's rows, e.g.:
+#   ROOT=outputs/table3_sample EXTRA=player.policy=sample results/run_table3_cpu.sh Breakout
 # LANES=1 runs one step at a time instead, a whole game before the next, to leave the other core
 # to other work.
 #
@@ -25,13 +27,13 @@ set -euo pipefail
 {
 [ $# -ge 1 ] || { echo "usage: results/run_table3_cpu.sh <Game> [<Game> ...]" >&2; exit 2; }
 [ $# -eq 1 ] || [ -z "${OUT:-}" ] || {
-  echo "OUT=$OUT names one game's folder, but $# games were given: unset OUT (each game goes to outputs/table3_cpu/<Game>)" >&2
+  echo "OUT=$OUT names one game's folder, but $# games were given: unset OUT (each game goes to ${ROOT:-outputs/table3_cpu}/<Game>)" >&2
   exit 2
 }
 case ${LANES:-2} in 1|2) ;; *) echo "LANES=$LANES: give 1 (one run at a time, beside other work) or 2 (the default)" >&2; exit 2 ;; esac
 games=("$@")
 # A game's folder, and the overrides of every step (EXTRA: more of them, e.g. EXTRA=experiment=quick for a smoke run).
-folder() { echo "${OUT:-outputs/table3_cpu/$1}"; }
+folder() { echo "${OUT:-${ROOT:-outputs/table3_cpu}/$1}"; }
 common() { echo "game=$1 budget=cpu ${EXTRA:-}"; }
 
 train() {  # game model

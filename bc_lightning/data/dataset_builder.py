@@ -79,10 +79,14 @@ def _lock(root: Path):
 
 
 def _manifest(game: str, player: Player, protocol: Protocol, records: list[dict]) -> dict:
+    who = {"name": player.name, "identity": player.identity, "n_actions": player.n_actions}
+    play = getattr(player, "play", None)
+    if play is not None and not play.greedy:  # only then: a greedy player's manifest keeps its bytes
+        who["play"] = play.record()
     return {
         "format_version": FORMAT_VERSION,
         "game": game,
-        "player": {"name": player.name, "identity": player.identity, "n_actions": player.n_actions},
+        "player": who,
         "env": {
             "id": f"{game}NoFrameskip-v4",
             "preprocessing": "SB3 AtariWrapper defaults (noop<=30, skip 4 + max, FIRE reset, 84x84 gray INTER_AREA)",

@@ -26,7 +26,7 @@ from bc_lightning.data.protocol import Protocol, rules_from_config
 from bc_lightning.env_rules import PAPER_RULES, EnvRules
 from bc_lightning.vector_env import make_vec_env
 from bc_lightning.games import n_actions
-from bc_lightning.players.player_interface import Player, check_player_fits
+from bc_lightning.players.player_interface import Player, act_keyed, check_player_fits, onehot_policy
 from bc_lightning.players.score import entropy_bits
 from bc_lightning.progress import progress
 from bc_lightning.rollout import Episode, rollout
@@ -91,19 +91,68 @@ def imitator_noise(keys: np.ndarray, name: str, dim: int) -> np.ndarray:
 
 
 def imitator_observer(model: torch.nn.Module, name: str = "imitator"):
-    """Wrap an imitator (anything with ``predict_actions``) as a rollout observer.
+    """Wrap an imitator as a rollout observer: one with ``predict_distribution`` (the three
+    imitators) gives its actions and log-probabilities, anything else with ``predict_actions``
+    its actions only.
 
     An imitator with a ``noise_dim`` (the VAEs sampling z) gets :func:`imitator_noise` for ``name``.
     """
+    keyed = getattr(model, "observe_keyed", None)
+    if keyed is not None:  # a player seen as an imitator: its own keyed draws
+        return keyed
     dim = int(getattr(model, "noise_dim", 0))
+    predict = getattr(model, "predict_distribution", None)
 
-    def observe(obs: np.ndarray, keys: np.ndarray) -> np.ndarray:
+    def observe(obs: np.ndarray, keys: np.ndarray):
         x = torch.from_numpy(obs)
-        if dim:
-            return model.predict_actions(x, torch.from_numpy(imitator_noise(keys, name, dim))).cpu().numpy()
-        return model.predict_actions(x).cpu().numpy()
+        args = (x, torch.from_numpy(imitator_noise(keys, name, dim))) if dim else (x,)
+        if predict is not None:
+            actions, logp = predict(*args)
+            return actions.cpu().numpy(), logp.cpu().numpy()
+        return model.predict_actions(*args).cpu().numpy()
 
     return observe
+
+
+def ceiling_metrics(policy: np.ndarray, selected: np.ndarray, predicted: np.ndarray,
+                    logq: np.ndarray | None) -> dict[str, float]:
+    """One episode's agreement against the player's own distribution, each a mean over its L steps.
+
+    ``policy`` float32 (L, A): the distribution the player drew each selected action int64 (L,)
+    from; ``predicted`` int64 (L,): the imitator's actions; ``logq`` float32 (L, A): its
+    log-probabilities, or ``None`` for an imitator without a distribution (then only the first two).
+
+    * ``ceiling``: mean of max_a π(a|s_t), the most any imitator can agree on average;
+    * ``expected_agreement``: mean of π(â_t|s_t), the accuracy's expectation given the states;
+    * ``cross_entropy``: mean of -log q(a_t|s_t), a_t the selected action, in nats;
+    * ``kl``: mean of KL(π(·|s_t) ‖ q(·|s_t)), in nats.
+    """
+    if not len(selected):
+        return {}
+    pi = policy.astype(np.float64)
+    out = {"ceiling": float(pi.max(axis=1).mean()),
+           "expected_agreement": float(pi[np.arange(len(predicted)), predicted].mean())}
+    if logq is not None:
+        lq = logq.astype(np.float64)
+        out["cross_entropy"] = float(-lq[np.arange(len(selected)), selected].mean())
+        with np.errstate(divide="ignore"):
+            # 0 · log 0 = 0: actions the player never draws add nothing.
+            terms = np.where(pi > 0, pi * (np.log(np.where(pi > 0, pi, 1.0)) - lq), 0.0)
+        out["kl"] = float(terms.sum(axis=1).mean())
+    return out
+
+
+#: The per-episode ceiling metrics, in the order results.json and the CSV give them.
+CEILING_KEYS = ("ceiling", "expected_agreement", "cross_entropy", "kl")
+
+
+def mean_se2(values: Sequence[float]) -> tuple[float, float]:
+    """Mean and two standard errors over episodes, NaNs (empty episodes) left out."""
+    v = np.asarray(values, float)
+    v = v[~np.isnan(v)]
+    if not len(v):
+        return float("nan"), float("nan")
+    return float(v.mean()), float(2 * v.std(ddof=1) / np.sqrt(len(v))) if len(v) > 1 else float("nan")
 
 
 def evaluate(
@@ -158,35 +207,55 @@ def evaluate(
     baseline = majority_baseline(episodes, na)
     out = {}
     for name in imitators:
-        rows, conf = [], np.zeros((na, na), np.int64)
+        rows = [_episode_row(ep, name, na) for ep in episodes]
+        conf = np.zeros((na, na), np.int64)
         for ep in episodes:
-            a = ep.arrays()
-            hit = a[name] == a["selected"]
-            nonrep = ~a["repeated"]
-            np.add.at(conf, (a["selected"], a[name]), 1)
-            rows.append({
-                "episode": ep.spec.index, "seed": ep.spec.seed, "random_actions": ep.spec.random_actions,
-                "steps": len(ep), "accuracy": float(hit.mean()) if len(ep) else float("nan"),
-                "nonrepeated_accuracy": float(hit[nonrep].mean()) if nonrep.any() else float("nan"),
-                "player_score": float(a["reward"].sum()),
-            })
-        acc = np.array([r["accuracy"] for r in rows])
-        acc = acc[~np.isnan(acc)]
-        nr = np.array([r["nonrepeated_accuracy"] for r in rows])
+            np.add.at(conf, (np.asarray(ep.selected, np.int64), np.asarray(ep.extras[name], np.int64)), 1)
+        acc_mean, acc_se2 = mean_se2([r["accuracy"] for r in rows])
         out[name] = {
             "condition": cond.name,
-            "mean": float(acc.mean()),
-            "se2": float(2 * acc.std(ddof=1) / np.sqrt(len(acc))) if len(acc) > 1 else float("nan"),
+            "mean": acc_mean,
+            "se2": acc_se2,
             "episodes": len(rows),
             "steps": int(steps),
-            "nonrepeated_mean": float(np.nanmean(nr)),
+            "nonrepeated_mean": float(np.nanmean([r["nonrepeated_accuracy"] for r in rows])),
             "player_score_mean": float(np.mean([r["player_score"] for r in rows])),
             "wall_time_s": round(wall, 2),
             "steps_per_s": round(steps / wall, 1),
+            **_ceiling_summary(rows, acc_mean),
             "per_episode": rows,
             "confusion": conf.tolist(),
             "majority_baseline": baseline,
         }
+    return out
+
+
+def _episode_row(ep: Episode, name: str, na: int) -> dict:
+    """One episode's figures for imitator ``name``: accuracy, non-repeated accuracy, the player's
+    score and the :func:`ceiling_metrics` (the player's distribution: recorded for a player that
+    samples, one-hot on its choice for a greedy one)."""
+    a = ep.arrays()
+    hit = a[name] == a["selected"]
+    nonrep = ~a["repeated"]
+    policy = np.stack(ep.policy) if ep.policy else onehot_policy(a["selected"], na)
+    logq = np.stack(ep.extra_logp[name]) if ep.extra_logp.get(name) else None
+    return {
+        "episode": ep.spec.index, "seed": ep.spec.seed, "random_actions": ep.spec.random_actions,
+        "steps": len(ep), "accuracy": float(hit.mean()) if len(ep) else float("nan"),
+        "nonrepeated_accuracy": float(hit[nonrep].mean()) if nonrep.any() else float("nan"),
+        "player_score": float(a["reward"].sum()),
+        **ceiling_metrics(policy, a["selected"], a[name], logq),
+    }
+
+
+def _ceiling_summary(rows: Sequence[dict], acc_mean: float) -> dict:
+    """A condition's ceiling figures over its episodes (mean ± 2 SE each), and accuracy / ceiling."""
+    out: dict = {}
+    for key in CEILING_KEYS:
+        if all(key in r for r in rows if r["steps"]):
+            out[f"{key}_mean"], out[f"{key}_se2"] = mean_se2([r.get(key, float("nan")) for r in rows])
+    if "ceiling_mean" in out:
+        out["accuracy_over_ceiling"] = acc_mean / out["ceiling_mean"]
     return out
 
 
@@ -267,12 +336,13 @@ def write_per_episode_csv(path: Path, results: Mapping[str, dict]) -> None:
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["imitator", "condition", "episode", "seed", "random_actions", "steps", "accuracy",
-                    "nonrepeated_accuracy", "player_score"])
+                    "nonrepeated_accuracy", "player_score", *CEILING_KEYS])
         for name, conds in results.items():
             for cname, res in conds.items():
                 for r in res["per_episode"]:
                     w.writerow([name, cname, r["episode"], r["seed"], r["random_actions"], r["steps"],
-                                f"{r['accuracy']:.6f}", f"{r['nonrepeated_accuracy']:.6f}", r["player_score"]])
+                                f"{r['accuracy']:.6f}", f"{r['nonrepeated_accuracy']:.6f}", r["player_score"],
+                                *(f"{r[k]:.6f}" if k in r else "" for k in CEILING_KEYS)])
 
 
 def confusion_figure(conf: np.ndarray, labels: list[str], title: str):
@@ -317,7 +387,8 @@ class ImitatorAsPlayer:
     def act_at(self, obs: np.ndarray, keys: np.ndarray) -> np.ndarray:
         """uint8 (N, 4, 84, 84) and keys int64 (N, 2) -> int64 (N,). A VAE that samples z draws
         its noise from (episode seed, step, name), exactly as it does when it observes."""
-        return np.asarray(self._observe(np.ascontiguousarray(obs), keys), dtype=np.int64)
+        out = self._observe(np.ascontiguousarray(obs), keys)
+        return np.asarray(out[0] if isinstance(out, tuple) else out, dtype=np.int64)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """uint8 (N, 4, 84, 84) -> int64 (N,), for a deterministic imitator only."""
@@ -328,11 +399,18 @@ class ImitatorAsPlayer:
 
 
 class PlayerAsImitator:
-    """Any Player seen as an imitator, for sanity checks (the player imitating itself scores 100%)."""
+    """Any Player seen as an imitator, for sanity checks (the player imitating itself scores 100%).
+
+    As an observer it acts through :func:`act_keyed`, so a player that samples draws from the
+    episode and step, as it does when it plays.
+    """
 
     def __init__(self, player: Player) -> None:
         self.player = player
         self.n_actions = player.n_actions
+
+    def observe_keyed(self, obs: np.ndarray, keys: np.ndarray) -> np.ndarray:
+        return np.asarray(act_keyed(self.player, obs, keys), np.int64)
 
     def predict_actions(self, obs: torch.Tensor) -> torch.Tensor:
         return torch.from_numpy(self.player.act(obs.numpy()))

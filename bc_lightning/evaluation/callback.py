@@ -22,11 +22,21 @@ from bc_lightning.players.player_interface import Player
 log = logging.getLogger(__name__)
 
 
+#: results.json keys of a condition -> their TensorBoard tags under eval/<condition>/.
+CEILING_SCALARS = {"ceiling_mean": "ceiling", "expected_agreement_mean": "expected_agreement",
+                   "accuracy_over_ceiling": "acc_over_ceiling", "cross_entropy_mean": "cross_entropy_nats",
+                   "kl_mean": "kl_nats"}
+
+
 def log_condition(trainer: L.Trainer, prefix: str, res: dict, labels: list[str], step: int) -> None:
     """Scalars ``{prefix}/acc`` etc. and the confusion matrix image, on every logger that takes them."""
     scalars = {f"{prefix}/acc": res["mean"], f"{prefix}/acc_se2": res["se2"],
                f"{prefix}/acc_nonrepeated": res["nonrepeated_mean"],
                f"{prefix}/player_score": res["player_score_mean"], f"{prefix}/steps": float(res["steps"])}
+    # Against the player's own distribution (1 for a greedy player's ceiling), where computed.
+    for key, tag in CEILING_SCALARS.items():
+        if key in res:
+            scalars[f"{prefix}/{tag}"] = res[key]
     for lg in trainer.loggers:
         lg.log_metrics(scalars, step=step)
         exp = getattr(lg, "experiment", None)

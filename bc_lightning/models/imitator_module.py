@@ -25,6 +25,7 @@ from torchmetrics.classification import MulticlassAccuracy
 
 from bc_lightning.games import GAMES
 from bc_lightning.models.blocks import Decoder, Encoder, Predictor, sample_z
+from bc_lightning.utils import padded_rows
 
 log = logging.getLogger(__name__)
 
@@ -165,6 +166,26 @@ class ImitatorModule(L.LightningModule):
                 obs = obs.to(self.device)
                 logits = self(obs, noise) if self.noise_dim else self(obs)
                 return logits.argmax(dim=1)
+        finally:
+            self.train(was_training)
+
+    def predict_distribution(self, obs: Tensor, noise: Tensor | None = None) -> tuple[Tensor, Tensor]:
+        """Greedy actions int64 (N,) and log-probabilities float32 (N, n_actions) of the same logits.
+
+        Computed on a batch padded to a multiple of
+        :data:`~bc_lightning.players.play_mode.BATCH_MULTIPLE` rows, so each row's numbers do not
+        depend on how many envs played beside it. ``noise`` as for :meth:`predict_actions`.
+        """
+        was_training = self.training
+        self.eval()
+        try:
+            with torch.no_grad():
+                obs = obs.to(self.device)
+                if self.noise_dim:
+                    logits = padded_rows(self, obs, noise.to(self.device))
+                else:
+                    logits = padded_rows(self, obs)
+                return logits.argmax(dim=1), torch.log_softmax(logits.float(), dim=1)
         finally:
             self.train(was_training)
 

@@ -18,8 +18,9 @@ import torch
 from torch import nn
 
 from bc_lightning.games import check_game, n_actions
-from bc_lightning.players.player_interface import PlayerLoadError, check_player_fits
-from bc_lightning.utils import not_a_file, sha256_file
+from bc_lightning.players.play_mode import PlayMode, draw_actions, network_probs
+from bc_lightning.players.player_interface import PlayerLoadError, PolicyStep, check_player_fits
+from bc_lightning.utils import not_a_file, padded_rows, sha256_file
 
 log = logging.getLogger(__name__)
 
@@ -60,6 +61,14 @@ class GreedyPolicy:
             actions, _ = self.trusted.predict(obs, deterministic=True)
             return np.asarray(actions, dtype=np.int64).reshape(len(obs))
         return self.net(torch.as_tensor(obs)).numpy().astype(np.int64, copy=False)
+
+    def scores(self, obs: np.ndarray) -> tuple[torch.Tensor, str]:
+        """obs (N, *obs_shape) -> (scores float32 (N, A), their kind ``"logits"`` or ``"q"``), each
+        row the same bits whatever the batch (:func:`~bc_lightning.players.play_mode.padded_rows`)."""
+        if self.net is None:
+            raise PlayerLoadError("a player loaded with player.trust_pickle=true plays greedy only: "
+                                  "drop player.policy, or load the file without trust_pickle.")
+        return padded_rows(self.net.scores, torch.as_tensor(obs)), self.net.score_kind
 
 
 def check_sha256(path: Path, expected: str | None) -> str:
@@ -142,7 +151,7 @@ class FilePlayer:
     """
 
     def __init__(self, policy: GreedyPolicy, game: str, path: Path, *, name: str | None = None,
-                 source: str = "file", revision: str | None = None) -> None:
+                 source: str = "file", revision: str | None = None, play: PlayMode = PlayMode()) -> None:
         check_game(game)
         shape = tuple(policy.obs_shape)
         if shape not in (OBS_CHW, OBS_HWC):
@@ -156,17 +165,39 @@ class FilePlayer:
         self.algo = policy.algo
         self.format = policy.format
         self.path = path
-        self.name = name or path.stem
-        self.identity = policy.sha256[:16]
+        if not play.greedy and policy.net is None:
+            raise PlayerLoadError(f"player.policy={play.policy} needs the player's network, but {path} was loaded "
+                                  "with player.trust_pickle=true (SB3's own policy, greedy only): drop trust_pickle.")
+        self.play = play
+        # The mode is part of the name (every label shows it) and of the identity (the dataset's folder).
+        self.name = "-".join(filter(None, (name or path.stem, play.tag())))
+        self.identity = play.identity(policy.sha256[:16])
         self.source, self.revision = source, revision
         self.fails_skill_test: str | None = None  # an embedded player's card note, when it ships below its floor
         check_player_fits(self, game, n_actions(game))
 
+    def _layout(self, obs: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(obs.transpose(0, 2, 3, 1)) if self._hwc else obs
+
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """uint8 (N, 4, 84, 84) -> int64 (N,), greedy."""
-        if self._hwc:
-            obs = np.ascontiguousarray(obs.transpose(0, 2, 3, 1))
-        return self.policy.act(obs)
+        """uint8 (N, 4, 84, 84) -> int64 (N,), greedy; a player that samples needs :meth:`act_at`."""
+        if not self.play.greedy:
+            raise ValueError(f"player {self.name!r} samples: call act_at(obs, keys), which draws from the "
+                             "episode and step")
+        return self.policy.act(self._layout(obs))
+
+    def act_at(self, obs: np.ndarray, keys: np.ndarray) -> np.ndarray:
+        """uint8 (N, 4, 84, 84) and keys int64 (N, 2) -> int64 (N,) in the player's mode."""
+        return self.act_policy(obs, keys).actions
+
+    def act_policy(self, obs: np.ndarray, keys: np.ndarray) -> PolicyStep:
+        """The actions and, unless greedy, the distribution they were drawn from and the network's
+        softmax (see :class:`~bc_lightning.players.player_interface.PolicyStep`)."""
+        if self.play.greedy:  # the greedy forward pass, untouched: datasets keep their bytes
+            return PolicyStep(self.policy.act(self._layout(obs)))
+        scores, kind = self.policy.scores(self._layout(obs))
+        pi = self.play.distribution(scores, kind).numpy()
+        return PolicyStep(draw_actions(pi, keys), pi, network_probs(scores, kind).numpy())
 
     def record(self) -> dict:
         """What a run's results say about the player (provenance included)."""
@@ -176,12 +207,15 @@ class FilePlayer:
             rec["revision"] = self.revision
         if self.fails_skill_test:  # only then: older manifests stay byte-identical
             rec["fails_skill_test"] = self.fails_skill_test
+        if not self.play.greedy:  # likewise
+            rec["play"] = self.play.record()
         return rec
 
 
 def load_player(path: str | Path, game: str, *, trust_pickle: bool = False, sha256: str | None = None,
-                name: str | None = None, source: str = "file", revision: str | None = None) -> FilePlayer:
-    """:func:`load_policy` then :class:`FilePlayer` for ``game``."""
+                name: str | None = None, source: str = "file", revision: str | None = None,
+                play: PlayMode = PlayMode()) -> FilePlayer:
+    """:func:`load_policy` then :class:`FilePlayer` for ``game``, playing in mode ``play``."""
     path = Path(path).expanduser()
     policy = load_policy(path, trust_pickle=trust_pickle, sha256=sha256)
-    return FilePlayer(policy, game, path, name=name, source=source, revision=revision)
+    return FilePlayer(policy, game, path, name=name, source=source, revision=revision, play=play)

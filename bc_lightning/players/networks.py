@@ -70,18 +70,29 @@ class SB3Greedy(nn.Module):
         self.kind, self.normalize, self.n_actions = kind, normalize, n_actions
         self.features, self.head = features, head
 
+    @property
+    def score_kind(self) -> str:
+        """What :meth:`scores` gives: ``"logits"`` (an actor) or ``"q"`` (DQN's Q, QR-DQN's mean quantile)."""
+        return "logits" if self.kind == "actor" else "q"
+
     @torch.no_grad()
-    def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        """obs (N, *obs_shape), any dtype -> int64 (N,)."""
+    def scores(self, obs: torch.Tensor) -> torch.Tensor:
+        """obs (N, *obs_shape), any dtype -> float32 (N, A): logits, Q, or the mean over quantiles."""
         x = obs.float()
         if self.normalize:
             x = x / 255.0
         out = self.head(self.features(x))
-        if self.kind == "q":
-            return out.argmax(dim=1).reshape(-1)
         if self.kind == "quantile":
             # sb3-contrib QuantileNetwork: view(-1, n_quantiles, n_actions), mean over quantiles.
-            return out.view(-1, out.shape[1] // self.n_actions, self.n_actions).mean(dim=1).argmax(dim=1).reshape(-1)
+            return out.view(-1, out.shape[1] // self.n_actions, self.n_actions).mean(dim=1)
+        return out
+
+    @torch.no_grad()
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """obs (N, *obs_shape), any dtype -> int64 (N,)."""
+        out = self.scores(obs)
+        if self.kind in ("q", "quantile"):
+            return out.argmax(dim=1).reshape(-1)
         # SB3 CategoricalDistribution.mode(): argmax of the normalised probabilities (not of the
         # raw logits), so near-ties resolve exactly as SB3 resolves them.
         return torch.distributions.Categorical(logits=out).probs.argmax(dim=1)
@@ -145,6 +156,13 @@ class SB2DuelingDQN(nn.Module):
         a = self.a_out(self.a_hidden(x))
         v = self.v_out(self.v_hidden(x))
         return v + (a - a.mean(dim=1, keepdim=True))
+
+    score_kind = "q"
+
+    @torch.no_grad()
+    def scores(self, obs: torch.Tensor) -> torch.Tensor:
+        """obs (N, *obs_shape) -> Q float32 (N, A), without gradients."""
+        return self.q_values(obs)
 
     @torch.no_grad()
     def forward(self, obs: torch.Tensor) -> torch.Tensor:

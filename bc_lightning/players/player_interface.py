@@ -1,8 +1,8 @@
-"""The one Player interface: a deterministic map from a batch of observations to actions."""
+"""The one Player interface: a map from a batch of observations (and the episodes' keys) to actions."""
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -13,7 +13,8 @@ class PlayerLoadError(RuntimeError):
 
 @runtime_checkable
 class Player(Protocol):
-    """Anything that plays a game greedily.
+    """Anything that plays a game: greedily through ``act``, or, for a player that samples, through
+    ``act_at(obs, keys)`` (see :func:`act_keyed`) and ``act_policy`` (see :func:`act_policy`).
 
     Attributes:
         name: a short human-readable label, for logs and results.
@@ -40,6 +41,35 @@ def act_keyed(player: Player, obs: np.ndarray, keys: np.ndarray) -> np.ndarray:
     """
     act_at = getattr(player, "act_at", None)
     return act_at(obs, keys) if act_at is not None else player.act(obs)
+
+
+class PolicyStep(NamedTuple):
+    """One batch of a player's decisions.
+
+    ``actions``: int64 (N,), the selected actions. ``policy``: float32 (N, A), the distribution
+    each was drawn from, or ``None`` for a greedy player (one-hot on ``actions``). ``network``:
+    float32 (N, A), the network's own softmax (an actor's probabilities, softmax(Q) for a value
+    network), or ``None`` where it was not computed (a greedy player's fast path).
+    """
+
+    actions: np.ndarray
+    policy: np.ndarray | None = None
+    network: np.ndarray | None = None
+
+
+def act_policy(player: Player, obs: np.ndarray, keys: np.ndarray) -> PolicyStep:
+    """:func:`act_keyed`, with the distribution of a player that samples (``act_policy(obs, keys)``)."""
+    step = getattr(player, "act_policy", None)
+    if step is not None:
+        return step(obs, keys)
+    return PolicyStep(np.asarray(act_keyed(player, obs, keys), np.int64))
+
+
+def onehot_policy(actions: np.ndarray, n_actions: int) -> np.ndarray:
+    """A greedy player's distribution: one-hot on the selected actions int64 (L,), float32 (L, A)."""
+    out = np.zeros((len(actions), n_actions), np.float32)
+    out[np.arange(len(actions)), actions] = 1.0
+    return out
 
 
 class RandomPlayer:

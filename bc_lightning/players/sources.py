@@ -14,17 +14,29 @@ from pathlib import Path
 from bc_lightning.games import check_game
 from bc_lightning.players.player_interface import PlayerLoadError
 from bc_lightning.players.loader import FilePlayer, load_player
+from bc_lightning.players.play_mode import PlayMode
 
 log = logging.getLogger(__name__)
 
 EMBEDDED_DIR = Path(__file__).resolve().parent / "embedded"
 
 
-def load_file(path: str, game: str, trust_pickle: bool = False, sha256: str | None = None) -> FilePlayer:
+def play_mode(policy: str | None, temperature: float | None, epsilon: float | None) -> PlayMode:
+    """The :class:`PlayMode` of ``player.policy``/``temperature``/``epsilon``; a bad value is a
+    :class:`PlayerLoadError` naming the key."""
+    try:
+        return PlayMode.from_args(policy, temperature, epsilon)
+    except ValueError as e:
+        raise PlayerLoadError(str(e)) from None
+
+
+def load_file(path: str, game: str, trust_pickle: bool = False, sha256: str | None = None,
+              policy: str = "greedy", temperature: float | None = None, epsilon: float | None = None) -> FilePlayer:
     """``player=file``: an SB3 zip (DQN, QR-DQN, PPO, A2C) or an SB2 RL Zoo DQN ``.pkl`` on disk."""
+    play = play_mode(policy, temperature, epsilon)
     if not path:
         raise PlayerLoadError("player=file needs player.path=<path to an SB3 .zip or an SB2 zoo .pkl>.")
-    return load_player(path, game, trust_pickle=trust_pickle, sha256=sha256)
+    return load_player(path, game, trust_pickle=trust_pickle, sha256=sha256, play=play)
 
 
 def embedded_games() -> list[str]:
@@ -45,10 +57,12 @@ def embedded_path(game: str, variant: str | None = None) -> Path:
     return EMBEDDED_DIR / (f"{game}.zip" if variant in (None, "", "default") else f"{game}-{variant}.zip")
 
 
-def load_embedded(game: str, variant: str | None = None, sha256: str | None = None) -> FilePlayer:
+def load_embedded(game: str, variant: str | None = None, sha256: str | None = None, policy: str = "greedy",
+                  temperature: float | None = None, epsilon: float | None = None) -> FilePlayer:
     """``player=embedded``: the players that ship inside the package; ``variant`` picks among a
     game's several (``player.variant=<name>``; null or ``default`` is ``<Game>.zip``)."""
     check_game(game)
+    play = play_mode(policy, temperature, epsilon)
     path = embedded_path(game, variant)
     variants = embedded_variants(game)
     if variant not in (None, "", "default", *variants) or not path.is_file():  # only listed names: no paths
@@ -66,7 +80,7 @@ def load_embedded(game: str, variant: str | None = None, sha256: str | None = No
     # The default variant keeps its historical name, embedded-ppo-<Game>: it is part of every dataset
     # manifest. A default trained otherwise (MsPacman's QR-DQN) is named by its card's algorithm.
     name = f"embedded-{card.get('algo', 'ppo')}-{game}" if path.stem == game else f"embedded-{path.stem}"
-    player = load_player(path, game, sha256=sha256, name=name, source="embedded")
+    player = load_player(path, game, sha256=sha256, name=name, source="embedded", play=play)
     # A player shipped below its skill test (--keep-failing) says so in every result made with it.
     if card.get("plays_its_game") is False:
         player.fails_skill_test = card.get("plays_its_game_note", "fails its card's skill test")
@@ -100,12 +114,14 @@ def _hub_reachable(timeout_s: float = 3.0) -> bool:
 
 
 def load_hub(game: str, cache_dir: str | None = None, trust_pickle: bool = False,
-             sha256: str | None = None) -> FilePlayer:
+             sha256: str | None = None, policy: str = "greedy", temperature: float | None = None,
+             epsilon: float | None = None) -> FilePlayer:
     """``player=hub``: ``sb3/dqn-{Game}NoFrameskip-v4``, from the local cache when it is there.
 
     The closest public stand-in (SB3 RL Zoo DQN) for the paper's player, which was an SB2 zoo DQN
     trained further. The revision downloaded is recorded as ``player.revision``.
     """
+    play = play_mode(policy, temperature, epsilon)
     repo_id, filename = hub_repo(game)
     # Only the players that exist for this game are offered.
     others = ("player=embedded (ships with the package) or " if game in embedded_games() else "") + \
@@ -129,4 +145,4 @@ def load_hub(game: str, cache_dir: str | None = None, trust_pickle: bool = False
     revision = _revision(local)
     log.info("player=hub: %s at revision %s", repo_id, revision)
     return load_player(local, game, trust_pickle=trust_pickle, sha256=sha256, name=f"hub-{repo_id}",
-                       source="hub", revision=revision)
+                       source="hub", revision=revision, play=play)

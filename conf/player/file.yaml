@@ -8,3 +8,9 @@ game: ${game.name}
 sha256: null
 # Only for a zip you trust: let SB3 unpickle it (runs code from the file; needed for custom policies).
 trust_pickle: false
+# How the player acts: greedy (argmax, the default), sample (its own distribution at
+# player.temperature: an actor's softmax, Boltzmann over Q for a DQN) or epsilon (epsilon-greedy,
+# player.epsilon, default 0.05). Part of the player's identity: each mode has its own datasets.
+policy: greedy
+temperature: null
+epsilon: null
