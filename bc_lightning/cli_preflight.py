@@ -5,7 +5,7 @@ several lines, with exit code 1, and a misspelled key gets the advice to add it 
 is wrong for a typo. A run folder that is a file, or that cannot be created, fails inside Hydra
 with a traceback. :func:`preflight` composes the command's config from its overrides as Hydra
 is about to, turns each of those failures into a :class:`CommandLineError` (one ``error: ...``
-line, exit 2, from ``config_checks.cli_errors``) with a "did you mean" where there is a close name, and checks an
+line, exit 2, from ``cli_errors.cli_errors``) with a "did you mean" where there is a close name, and checks an
 explicit ``hydra.run.dir`` / ``hydra.sweep.dir``. A multirun's sweep values, ``--help`` and
 Hydra's other flags are left to Hydra.
 """

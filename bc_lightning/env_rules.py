@@ -11,6 +11,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from bc_lightning.field_checks import FieldValueError, require_float, require_int
+
 
 @dataclass(frozen=True)
 class EnvRules:
@@ -26,10 +28,10 @@ class EnvRules:
     max_steps: int = 27_000
 
     def __post_init__(self) -> None:
-        if not 0.0 <= float(self.sticky_p) < 1.0:
-            raise ValueError(f"sticky_p must be in [0, 1), got {self.sticky_p}")
-        if int(self.max_steps) < 1:
-            raise ValueError(f"max_steps must be >= 1, got {self.max_steps}")
+        require_float("sticky_p", self.sticky_p, 0.0, 1.0, hi_open=True, hint=" (the paper's 0.25)")
+        if not isinstance(self.terminal_on_life_loss, (bool, np.bool_)):
+            raise FieldValueError("terminal_on_life_loss", self.terminal_on_life_loss, "true or false")
+        require_int("max_steps", self.max_steps, 1, hint=" (recorded steps per episode; the paper caps at 27,000)")
 
     def as_dict(self) -> dict:
         return asdict(self)

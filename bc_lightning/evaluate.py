@@ -15,7 +15,8 @@ import hydra
 from omegaconf import DictConfig, OmegaConf
 
 from bc_lightning import conf_dir
-from bc_lightning.config_checks import check_evaluate, cli_errors, run_cli
+from bc_lightning.cli_errors import cli_errors, run_cli
+from bc_lightning.config_checks import check_evaluate
 from bc_lightning.console import quiet_console, rerun_command
 from bc_lightning.paper import join_label, protocol_deviations
 from bc_lightning.data.dataset_builder import training_seeds

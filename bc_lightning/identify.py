@@ -14,7 +14,7 @@ import hydra
 from omegaconf import DictConfig
 
 from bc_lightning import conf_dir
-from bc_lightning.config_checks import cli_errors, run_cli
+from bc_lightning.cli_errors import cli_errors, run_cli
 from bc_lightning.console import quiet_console
 
 log = logging.getLogger(__name__)

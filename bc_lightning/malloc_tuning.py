@@ -8,7 +8,7 @@ heap. Nothing computed changes, only where the memory comes from:
 ``python benchmarks/bench_malloc.py`` measures both settings side by side, and checks that the
 losses are the same bits.
 
-Every command applies it when it starts (:func:`bc_lightning.config_checks.run_cli`). A library
+Every command applies it when it starts (:func:`bc_lightning.cli_errors.run_cli`). A library
 user who imports ``train()`` keeps their own process's settings.
 """
 

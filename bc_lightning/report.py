@@ -19,10 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
-from bc_lightning.config_checks import ConfigError, cli_errors, run_cli
+from bc_lightning.cli_errors import ConfigError, cli_errors, run_cli
 from bc_lightning.data.store import atomic_write_text
 from bc_lightning.games import GAMES, action_labels
 from bc_lightning.models import MODELS
+from bc_lightning.players.play_mode import PlayMode
 from bc_lightning.paper import (
     TABLE1,
     TABLE3,
@@ -85,7 +86,7 @@ def _read(root: Path) -> tuple[list[dict], list[dict], list[dict], list[str]]:
             continue
         player = r.get("player") or {}
         base = {"game": r.get("game"), "player": player.get("name"), "player_fails": player.get("fails_skill_test"),
-                "label": r.get("label") or "", "source": str(p.relative_to(root))}
+                "mode": play_tag(player), "label": r.get("label") or "", "source": str(p.relative_to(root))}
         if str(r.get("status", "")).startswith("skipped"):
             skipped.append({**base, "model": r.get("model"), "reason": r.get("reason", r["status"])})
         elif "imitators" in r:  # an evaluate run: one evaluation per imitator
@@ -104,6 +105,13 @@ def _read(root: Path) -> tuple[list[dict], list[dict], list[dict], list[str]]:
         else:
             warns.append(f"skipped {p}: neither a training nor an evaluation result")
     return evals, runs, skipped, warns
+
+
+def play_tag(player: dict) -> str:
+    """The play mode a results file records for its player: ``""`` (greedy, or a file from before
+    play modes, when every player was greedy), ``sample-T1``, ``epsilon-0.05``."""
+    play = player.get("play") or {}
+    return PlayMode(**play).tag() if play else ""
 
 
 def _episodes(e: dict) -> int:
@@ -138,9 +146,9 @@ def collect(root: Path, weights: str = "best") -> tuple[list[dict], list[str]]:
                          f"(reporting {weights} weights; --weights {'final' if e['weights'] == 'final' else 'any'} "
                          "reports it)")
             continue
-        groups.setdefault((e["game"], e["model"]), []).append(e)
+        groups.setdefault((e["game"], e["model"], e["mode"]), []).append(e)
     rows = []
-    for (game, model), cands in groups.items():
+    for (game, model, mode), cands in groups.items():
         clones = sorted((e for e in cands if _clone_driven(e)), key=lambda e: e["source"])
         cands = [e for e in cands if not _clone_driven(e)]
         if not cands:
@@ -153,7 +161,7 @@ def collect(root: Path, weights: str = "best") -> tuple[list[dict], list[str]]:
             warns.append(f"skipped {other['source']} for {game} {model}: {e['source']} was chosen "
                          f"({e['weights']} weights, {_episodes(e)} episodes{', labelled' if e['label'] else ''})")
         run = _scored_run(e, runs)
-        row = {"game": game, "model": model, "weights": e["weights"], "epoch": e.get("epoch"),
+        row = {"game": game, "model": model, "mode": mode, "weights": e["weights"], "epoch": e.get("epoch"),
                "checkpoint": portable_path(e["checkpoint"], root) if e["checkpoint"] else None,
                "eval_source": e["source"], "player": e["player"]}
         row.update(_condition_cells(e["entry"], game))
@@ -170,12 +178,13 @@ def collect(root: Path, weights: str = "best") -> tuple[list[dict], list[str]]:
             row.update(_clone_cells(clones[0]))
         row["label"] = join_label(dict.fromkeys(x for lab in labels for x in label_parts(lab))) or ""
         rows.append(row)
-    covered = {(r["game"], r["model"]) for r in rows}
+    covered = {(r["game"], r["model"], r["mode"]) for r in rows}
     for s in skipped:
-        if (s["game"], s["model"]) not in covered:
-            rows.append({"game": s["game"], "model": s["model"], "skipped": s["reason"], "eval_source": s["source"]})
+        if (s["game"], s["model"], s["mode"]) not in covered:
+            rows.append({"game": s["game"], "model": s["model"], "mode": s["mode"], "skipped": s["reason"],
+                         "eval_source": s["source"]})
     order = list(MODELS)
-    rows.sort(key=lambda r: (r["game"] or "", order.index(r["model"]) if r["model"] in order else 9))
+    rows.sort(key=lambda r: (r["game"] or "", r["mode"], order.index(r["model"]) if r["model"] in order else 9))
     return rows, warns
 
 
@@ -188,10 +197,24 @@ def _condition_cells(entry: dict, game: str) -> dict:
             row[f"{c}_mean"] = 100 * v["mean"]
             row[f"{c}_se2"] = 100 * v["se2"]
             row[f"{c}_episodes"] = v["episodes"]
+            row.update(_ceiling_cells(v, c))
             row.update(_baseline(v, c))
             if isinstance(row.get(f"{c}_majority_action"), int) and game in GAMES:
                 row[f"{c}_majority_action"] = action_labels(game)[row[f"{c}_majority_action"]]
     return row
+
+
+def _ceiling_cells(v: dict, c: str) -> dict:
+    """Accuracy against the ceiling of imitating the player (the mean of max_a π), in points.
+
+    An evaluation from before the ceiling was recorded had a greedy player, whose ceiling is 100
+    by definition; its ratio is then its accuracy."""
+    ceiling = v.get("ceiling_mean", 1.0)
+    out = {f"{c}_ceiling": 100 * ceiling, f"{c}_vs_ceiling_mean": 100 * v["mean"] / ceiling,
+           f"{c}_vs_ceiling_se2": 100 * v["se2"] / ceiling}
+    if "kl_mean" in v:
+        out[f"{c}_kl_nats"] = v["kl_mean"]
+    return out
 
 
 def _training_cells(run: dict) -> dict:
@@ -243,24 +266,24 @@ def _close(a: float, b: float, points: float = 3.0) -> bool:
     return abs(a - b) <= points
 
 
-def headline(rows: list[dict]) -> dict:
+def headline(rows: list[dict], metric: str = "") -> dict:
     """The paper's headline, on our rows and on the paper's: in how many games is the Combined VAE
     within ±3 points of the CNN, interpolatory and extrapolatory; in how many is the Separate VAE
     more than 2 SE behind both (the SE of the difference; the paper gives no SE, so there: behind
-    both at all)."""
+    both at all). ``metric``: ``""`` compares accuracies, ``"vs_ceiling"`` accuracy / ceiling."""
+    mean, se2 = (f"_{metric}_mean", f"_{metric}_se2") if metric else ("_mean", "_se2")
     by: dict[str, dict[str, dict]] = {}
     for r in rows:
-        if "interpolatory_mean" in r and "extrapolatory_mean" in r:
+        if f"interpolatory{mean}" in r and f"extrapolatory{mean}" in r:
             by.setdefault(r["game"], {})[r["model"]] = r
     conds = ("interpolatory", "extrapolatory")
     games = sorted(g for g, m in by.items() if {"combined", "cnn", "separate"} <= set(m))
     within, behind = [], []
     for g in games:
         m = by[g]
-        if all(_close(m["combined"][f"{c}_mean"], m["cnn"][f"{c}_mean"]) for c in conds):
+        if all(_close(m["combined"][c + mean], m["cnn"][c + mean]) for c in conds):
             within.append(g)
-        if all(m[o][f"{c}_mean"] - m["separate"][f"{c}_mean"]
-               > float(np.hypot(m[o][f"{c}_se2"], m["separate"][f"{c}_se2"]))
+        if all(m[o][c + mean] - m["separate"][c + mean] > float(np.hypot(m[o][c + se2], m["separate"][c + se2]))
                for c in conds for o in ("combined", "cnn")):
             behind.append(g)
     paper_within = [g for g, t in TABLE3.items() if all(_close(t["combined"][i], t["cnn"][i]) for i in (0, 1))]
@@ -362,6 +385,52 @@ def _summary_lines(rows: list[dict], h: dict) -> list[str]:
     return out
 
 
+def _game_cell(row: dict) -> str:
+    """The game, and the player's play mode when it is not greedy (``Breakout, sample-T1``)."""
+    return f"{row['game']}, {row['mode']}" if row.get("mode") else str(row["game"])
+
+
+def _ceiling_cell(row: dict) -> str:
+    if "interpolatory_ceiling" not in row and "extrapolatory_ceiling" not in row:
+        return "—"
+    cells = " / ".join(f"{row[f'{c}_ceiling']:.1f}" if f"{c}_ceiling" in row else "—"
+                       for c in ("interpolatory", "extrapolatory"))
+    return cells if row.get("mode") else f"{cells} (greedy)"
+
+
+def _ratio_cell(row: dict) -> str:
+    return " / ".join(f"{row[f'{c}_vs_ceiling_mean']:.1f}" if f"{c}_vs_ceiling_mean" in row else "—"
+                      for c in ("interpolatory", "extrapolatory"))
+
+
+def _stochastic_lines(rows: list[dict]) -> list[str]:
+    """The stochastic players' rows against their ceiling, and the paper's headline asked again
+    with accuracy / ceiling in place of accuracy."""
+    if not rows:
+        return []
+    out = ["| Game | Player's mode | Model | Accuracy (interp. / extrap.) | Ceiling | Accuracy / ceiling | "
+           "KL(π ‖ q) nats/step |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        kl = " / ".join(f"{r[f'{c}_kl_nats']:.3f}" if f"{c}_kl_nats" in r else "—"
+                        for c in ("interpolatory", "extrapolatory"))
+        out.append(f"| {r['game']} | {r['mode']} | {r['model']} | {_cell(r, 'interpolatory')} / "
+                   f"{_cell(r, 'extrapolatory')} | {_ceiling_cell(r)} | {_ratio_cell(r)} | {kl} |")
+    for mode in sorted({r["mode"] for r in rows}):
+        h = headline([r for r in rows if r["mode"] == mode], metric="vs_ceiling")
+        n = len(h["games"])
+        if not n:
+            out += ["", f"{mode}: no game has all three imitators evaluated in both conditions yet."]
+            continue
+        names = (lambda gs: f" ({', '.join(gs)})" if gs else "")
+        out += ["", f"**The paper's ordering against the ceiling** ({mode}; accuracy / ceiling in points, ± 2 SE / "
+                    "ceiling; only games with all three imitators in both conditions count):", "",
+                f"- Combined VAE within ±3 points of the CNN, both conditions: **{len(h['combined_within_3'])} of {n}**"
+                f"{names(h['combined_within_3'])}.",
+                f"- Separate VAE more than 2 SE behind both, both conditions: **{len(h['separate_behind'])} of {n}**"
+                f"{names(h['separate_behind'])}."]
+    return out
+
+
 def _cell(row: dict, c: str) -> str:
     return f"{row[c + '_mean']:.1f} ± {row[c + '_se2']:.1f}" if c + "_mean" in row else "—"
 
@@ -388,7 +457,7 @@ def _protocol_cell(row: dict, notes: list[str]) -> str:
 #: The generated blocks of a report, in order. A hand-written page marks those it shows with
 #: ``<!-- begin report:NAME -->`` ... ``<!-- end report:NAME -->``, and ``--into`` refreshes them:
 #: results/table3.md the first three, the README the compact summary.
-SECTIONS = ("rows", "headline", "sources", "summary")
+SECTIONS = ("rows", "headline", "sources", "summary", "stochastic")
 
 
 def sections(rows: list[dict], warnings: list[str] = (), folder: str | None = None) -> dict[str, str]:
@@ -396,9 +465,10 @@ def sections(rows: list[dict], warnings: list[str] = (), folder: str | None = No
     with the difficulty table; the files each row came from (relative to ``folder``), and what was left out."""
     clone = any("clone_full_game" in r for r in rows)
     head = ("| Game | Model | Weights | Interp. ours | Interp. paper | Extrap. ours | Extrap. paper | "
+            "Ceiling (interp. / extrap.) | Accuracy / ceiling (interp. / extrap.) | "
             "Train/val stacks (ours) | Train/val stacks (paper) | Player | Protocol |")
     out = [head + (" Clone score vs player (first life / full game) |" if clone else ""),
-           "|---|---|---|---|---|---|---|---|---|---|---|" + ("---|" if clone else "")]
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|" + ("---|" if clone else "")]
     # Each distinct label is written once, as a numbered note under the table: a reduced run's
     # label is long, and repeating it in every model's row buried the numbers.
     notes: list[str] = []
@@ -410,28 +480,33 @@ def sections(rows: list[dict], warnings: list[str] = (), folder: str | None = No
         t1 = TABLE1.get(r["game"])
         ours_n = f"{r['train_samples']:,} / {r['val_samples']:,}" if "train_samples" in r else "—"
         out.append(
-            f"| {r['game']} | {r['model']} | {r.get('weights', '—')} | {_cell(r, 'interpolatory')} | {paper[0] if paper else '—'} | "
-            f"{_cell(r, 'extrapolatory')} | {paper[1] if paper else '—'} | {ours_n} | "
+            f"| {_game_cell(r)} | {r['model']} | {r.get('weights', '—')} | {_cell(r, 'interpolatory')} | "
+            f"{paper[0] if paper else '—'} | {_cell(r, 'extrapolatory')} | {paper[1] if paper else '—'} | "
+            f"{_ceiling_cell(r)} | {_ratio_cell(r)} | {ours_n} | "
             f"{f'{t1[0]:,} / {t1[1]:,}' if t1 else '—'} | {r.get('player', '')} | {_protocol_cell(r, notes)} |"
             + (f" {_clone_cell(r)} |" if clone else "")
         )
     if notes:
         out += [""] + [f"[{i}] Departs from the paper: {lab}." for i, lab in enumerate(notes, 1)]
     shown = [r for r in rows if r["game"] not in skipped]
-    h = headline(shown)
-    top = _headline_lines(h) + _difficulty_lines(shown)
+    # The paper's claim is about greedy players (its own was one); a stochastic player's rows
+    # answer it again against the ceiling, in their own block.
+    greedy = [r for r in shown if not r.get("mode")]
+    h = headline(greedy)
+    top = _headline_lines(h) + _difficulty_lines(greedy) if greedy or not shown else []
     if skipped:
         top += ["", f"Not run, no player available (nothing was substituted): {', '.join(skipped)}."]
     src: list[str] = []
     if shown:
         where = f", relative to `{folder}/`" if folder else ""
         src += [f"Sources (evaluation; training run){where}:", ""]
-        src += [f"- {r['game']} {r['model']}: {r['eval_source']}; {r.get('train_source', 'no training run found')}"
+        src += [f"- {_game_cell(r)} {r['model']}: {r['eval_source']}; {r.get('train_source', 'no training run found')}"
                 for r in shown]
     if warnings:
         src += ([""] if src else []) + ["Left out:", ""] + [f"- {w}" for w in warnings]
     return {"rows": "\n".join(out), "headline": "\n".join(top).strip("\n"), "sources": "\n".join(src),
-            "summary": "\n".join(_summary_lines(shown, h))}
+            "summary": "\n".join(_summary_lines(greedy, h)),
+            "stochastic": "\n".join(_stochastic_lines([r for r in shown if r.get("mode")]))}
 
 
 def markdown(rows: list[dict], warnings: list[str] = (), folder: str | None = None) -> str:

@@ -17,7 +17,8 @@ import numpy as np
 from omegaconf import DictConfig
 
 from bc_lightning import conf_dir
-from bc_lightning.config_checks import check_synthesize, cli_errors, run_cli
+from bc_lightning.cli_errors import cli_errors, run_cli
+from bc_lightning.config_checks import check_synthesize
 from bc_lightning.console import quiet_console
 # The latent-space helpers live in the library; re-exported for ``from bc_lightning.synthesize import ...``.
 from bc_lightning.models.latent import (  # noqa: F401

@@ -35,7 +35,7 @@ class RunTensorBoardLogger(TensorBoardLogger):
     (:func:`bc_lightning.training.tensorboard_run_name`) when the config leaves it null.
     """
 
-    def __init__(self, save_dir: str, run_name: str, **kwargs: Any) -> None:
+    def __init__(self, save_dir: str, run_name: str | None = None, **kwargs: Any) -> None:
         if not run_name or "/" in run_name:
             raise ValueError(f"logger.run_name={run_name!r}: give a non-empty name without '/' (e.g. Breakout_combined)")
         kwargs.setdefault("default_hp_metric", False)

@@ -17,7 +17,8 @@ import hydra
 from omegaconf import DictConfig
 
 from bc_lightning import conf_dir
-from bc_lightning.config_checks import check_train, cli_errors, run_cli
+from bc_lightning.cli_errors import cli_errors, run_cli
+from bc_lightning.config_checks import check_train
 from bc_lightning.console import quiet_console, remove_empty_run_folder
 # The library's training run; re-exported, so that ``from bc_lightning.train import train`` works.
 from bc_lightning.training import ResumeError, fit, format_summary, resume_command, train  # noqa: F401

@@ -76,6 +76,17 @@ CATALOGUE = [
     ("train", ["torch_threads=0"], "torch_threads=0"),
     ("train", ["game.name=Tetris"], "Tetris"),
     ("train", ["player=file", "player.path=/nonexistent/agent.zip"], "/nonexistent/agent.zip"),
+    ("generate", ["+data.protocl.sticky_p=0.1"], "data.protocl is not a setting"),
+    ("generate", ["+data.protocol.stickyp=0.1"], "did you mean data.protocol.sticky_p?"),
+    ("train", ["+model.lrr=0.1"], "did you mean model.lr?"),
+    ("train", ["+trainer.max_epoch=3"], "did you mean trainer.max_epochs?"),
+    ("evaluate", ["checkpoints=[{ckpt}]", "+eval.interpolatory.episode=3"], "eval.interpolatory.episode"),
+    ("train", ["+sed=3"], "did you mean seed?"),
+    ("train", ["player.policy=boltzmann"], "player.policy='boltzmann'"),
+    ("train", ["player.temperature=0.5"], "player.temperature=0.5"),
+    ("train", ["player.policy=sample", "player.temperature=0"], "player.temperature=0"),
+    ("train", ["player.policy=epsilon", "player.epsilon=1.5"], "player.epsilon=1.5"),
+    ("generate", ["player.policy=sample", "player.epsilon=0.1"], "player.epsilon=0.1"),
     ("train", ["ckpt_path=/nonexistent/last.ckpt"], "/nonexistent/last.ckpt"),
     ("train", ["model=combined", "ckpt_path={ckpt}"], "cnn checkpoint"),
     ("generate", ["trajectories=-5"], "-5"),
@@ -223,7 +234,7 @@ def test_full_disk_and_unwritable_folder_are_one_line(capsys, monkeypatch):
     """OSErrors of storage (no space, read-only, no permission) name the file and the fix."""
     import errno
 
-    from bc_lightning.config_checks import cli_errors
+    from bc_lightning.cli_errors import cli_errors
 
     monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
     for code, text in ((errno.ENOSPC, "No space left on device"), (errno.EROFS, "Read-only file system")):

@@ -106,7 +106,7 @@ def test_glibc_accepts_the_allocator_thresholds_and_the_user_can_opt_out(monkeyp
 
 def test_every_command_tunes_the_allocator_before_it_runs(monkeypatch):
     from bc_lightning import malloc_tuning
-    from bc_lightning.config_checks import run_cli
+    from bc_lightning.cli_errors import run_cli
 
     calls = []
     monkeypatch.setattr(malloc_tuning, "tune_malloc", lambda: calls.append("tuned") or True)

@@ -52,6 +52,7 @@ def test_embedded_player_card_and_play(game, variant):
     assert card["game"] == game and card["file"] == path.name and card["file_bytes"] == path.stat().st_size
     assert card["algorithm"] and card["steps"] > 0 and card["command"]
     assert card["eval_episodes"] == len(card["scores"]) == len(card["sticky_scores"]) == 10
+    n_games = card["eval_episodes"]
     assert card["score_mean"] == pytest.approx(np.mean(card["scores"]))
     assert card["sticky_p"] == 0.25 and card["sticky_score_mean"] == pytest.approx(np.mean(card["sticky_scores"]))
     share = card["action_share"]
@@ -61,6 +62,14 @@ def test_embedded_player_card_and_play(game, variant):
     p = np.array([v for v in share.values() if v > 0])
     assert card["action_entropy_bits"] == pytest.approx(float(-(p * np.log2(p)).sum()))
     assert 0.0 <= card["action_entropy_bits"] <= math.log2(len(labels))
+
+    # The same games with the player sampling (player.policy=sample, T = 1).
+    smp = card["sampling"]
+    assert smp["policy"] == "sample" and smp["temperature"] == 1.0 and len(smp["scores"]) == n_games
+    assert smp["score_mean"] == pytest.approx(np.mean(smp["scores"]))
+    assert smp["score_se"] == pytest.approx(np.std(smp["scores"]) / math.sqrt(n_games))
+    assert list(smp["action_share"]) == labels and smp["majority_action"] == max(smp["action_share"],
+                                                                                   key=smp["action_share"].get)
 
     # The card's own test of skill: mean - 2 SE above the random player's mean + 2 SE. A game's
     # default player must pass it; a ladder rung may honestly sit at random level (an early snapshot).

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from bc_lightning.config_checks import ConfigError
+from bc_lightning.cli_errors import ConfigError
 from bc_lightning.report import SECTIONS, _protocol_summary, refresh_pages, splice
 from bc_lightning.results_format import write_results_json
 
@@ -52,7 +52,7 @@ def test_a_page_without_one_ordered_marker_pair_is_refused_by_name(page):
 
 
 def test_the_sections_are_those_the_committed_pages_mark():
-    assert SECTIONS == ("rows", "headline", "sources", "summary")
+    assert SECTIONS == ("rows", "headline", "sources", "summary", "stochastic")
 
 
 @pytest.mark.parametrize("label, cell", [

@@ -105,11 +105,16 @@ def test_quick_combined_end_to_end_with_tensorboard(tmp_path, cache):
     # Its metrics are Algorithm 1's accuracies beside val acc, with the run's values.
     exp = HParamsPluginData.FromString(hp["_hparams_/experiment"]).experiment
     names = {m.name.tag for m in exp.metric_infos}
-    assert names == {"hp/val_acc", "hp/val_acc_best", "hp/interpolatory_acc", "hp/interpolatory_acc_nonrepeated",
-                     "hp/extrapolatory_acc", "hp/extrapolatory_acc_nonrepeated"}
+    assert names == {"hp/val_acc", "hp/val_acc_best"} | {
+        f"hp/{c}_{m}" for c in ("interpolatory", "extrapolatory")
+        for m in ("acc", "acc_nonrepeated", "ceiling", "acc_over_ceiling", "kl_nats")}
     for name in names:
         assert name in tags["scalars"], name
     assert ea.Scalars("hp/interpolatory_acc")[-1].value == pytest.approx(saved["interpolatory"]["mean"])
+    # A greedy player: its ceiling is 1, so accuracy / ceiling is the accuracy.
+    assert ea.Scalars("hp/interpolatory_ceiling")[-1].value == 1.0
+    assert ea.Scalars("hp/interpolatory_acc_over_ceiling")[-1].value == pytest.approx(saved["interpolatory"]["mean"])
+    assert "eval/interpolatory/kl_nats" in tags["scalars"]
     # One evaluation is also a table in the Text tab, not a single dot.
     assert "eval/algorithm1/text_summary" in tags["tensors"]
     assert "synthetic/frames" in tags["images"], "Combined VAE: synthetic frames at the end of training"

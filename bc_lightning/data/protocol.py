@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bc_lightning.env_rules import PAPER_RULES, EnvRules
+from bc_lightning.field_checks import require_int, require_start_mix
 from bc_lightning.rollout import EpisodeSpec
 
 
@@ -43,9 +44,10 @@ class Protocol:
     _cycle: tuple[int, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        require_int("trajectories", self.trajectories, 1, hint=" (the paper uses 300)")
+        require_start_mix("conditions", self.conditions)
+        require_int("seed", self.seed, 0)
         conds = tuple((int(m), int(s)) for m, s in self.conditions)
-        if not conds or any(s <= 0 or m < 0 for m, s in conds):
-            raise ValueError(f"conditions must be (random_actions >= 0, share > 0) pairs, got {self.conditions}")
         object.__setattr__(self, "conditions", conds)
         object.__setattr__(self, "_cycle", tuple(m for m, s in conds for _ in range(s)))
 

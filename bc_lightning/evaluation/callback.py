@@ -16,6 +16,7 @@ from bc_lightning.evaluation.algorithm1 import (
     summary_row,
     write_per_episode_csv,
 )
+from bc_lightning.field_checks import require_int
 from bc_lightning.games import action_labels
 from bc_lightning.players.player_interface import Player
 
@@ -64,6 +65,14 @@ class Algorithm1Callback(L.Callback):
         driver: ``player`` (Algorithm 1) or ``imitator`` (the clone plays; adds ``clone_score``).
         full_games: with ``driver=imitator``, full games for the clone's and the player's score.
     """
+
+    @staticmethod
+    def check_kwargs(**kw) -> None:
+        """The ranges of the callback's own settings (the config schema calls it first)."""
+        require_int("n_envs", kw.get("n_envs", 1), 1, hint=" (environments in lockstep)")
+        require_int("workers", kw.get("workers", 0), 0, hint=" (0 steps the emulators in this process)")
+        require_int("every_n_epochs", kw.get("every_n_epochs", 0), 0)
+        require_int("periodic_episodes", kw.get("periodic_episodes", 1), 1)
 
     def __init__(self, player: Player, game: str, conditions: dict, n_envs: int = 16, workers: int = 0, every_n_epochs: int = 0,
                  periodic_episodes: int = 30, output_dir: str | None = None, force: bool = False,

@@ -26,7 +26,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from bc_lightning.config_checks import check_train
+from bc_lightning.config_checks import check_identify, check_train
 from bc_lightning.data.protocol import Protocol
 from bc_lightning.identification.calibration import fit_temperature, log_softmax
 from bc_lightning.identification.likelihood import (
@@ -57,6 +57,10 @@ def clone_config(cfg: DictConfig, entry: RosterEntry, k: int, out_dir: Path) -> 
     """The training app's config for clone ``k``: its player, its own run folder and seed."""
     c = copy.deepcopy(cfg)
     OmegaConf.set_struct(c, False)
+    # A training config, as `train` takes it: identification's own settings stay with identify.
+    for key in ("identify", "players"):
+        c.pop(key, None)
+    c.eval.pop("heldout", None)
     c.player = OmegaConf.create(entry.config)
     c.paths.output_dir = str(out_dir / "clones" / entry.name)
     c.seed = int(cfg.seed) + k
@@ -144,6 +148,7 @@ def run_identification(cfg: DictConfig) -> dict:
     from bc_lightning.data.datamodule_factory import build_datamodule
 
     t_start = time.time()
+    check_identify(cfg)
     game = check_game(cfg.game.name)
     na = n_actions(game)
     icfg = cfg.identify

@@ -25,6 +25,7 @@ from torchmetrics.classification import MulticlassAccuracy
 
 from bc_lightning.games import GAMES
 from bc_lightning.models.blocks import Decoder, Encoder, Predictor, sample_z
+from bc_lightning.field_checks import require_float, require_int
 from bc_lightning.utils import padded_rows
 
 log = logging.getLogger(__name__)
@@ -114,8 +115,22 @@ class ImitatorModule(L.LightningModule):
 
     MODEL_NAME: ClassVar[str] = ""
 
+    @staticmethod
+    def check_kwargs(**hp) -> None:
+        """The hyperparameters' ranges, by name (each imitator's are a subset): learning rates > 0,
+        weight decays and alpha >= 0, sizes and stage epochs >= 1. The config schema calls it on
+        ``model.*`` before anything runs; :meth:`_init_common` calls it again on the model's own."""
+        for key, value in hp.items():
+            if key.endswith("lr"):
+                require_float(key, value, 0.0, lo_open=True, hint=" (a learning rate)")
+            elif key.endswith("l2") or key == "alpha":
+                require_float(key, value, 0.0)
+            elif key in ("latent_dim", "predictor_hidden", "vae_epochs", "predictor_epochs", "n_actions"):
+                require_int(key, value, 1)
+
     def _init_common(self) -> None:
         """Validate the shared hparams, record ``model_name`` and build the accuracy metrics."""
+        self.check_kwargs(**{k: v for k, v in self.hparams.items() if k != "game"})
         n_actions, game = self.hparams["n_actions"], self.hparams["game"]
         if not isinstance(n_actions, int) or n_actions < 1:
             raise ValueError(f"n_actions must be a positive int, got {n_actions!r}")

@@ -26,6 +26,7 @@ from bc_lightning.envs import make_sb3_vec_env
 from bc_lightning.games import check_game, n_actions
 from bc_lightning.players.player_interface import PlayerLoadError, RandomPlayer
 from bc_lightning.players.loader import load_player
+from bc_lightning.players.sampling_card import sampling_scores
 from bc_lightning.players.sb3_zip import read_member_weights, read_sb3_zip
 from bc_lightning.players.score import action_distribution, play_games, score_player
 from bc_lightning.players.value_training import VALUE_ALGOS, build_value_model, finish_checkpoint_step, refill_steps
@@ -263,6 +264,7 @@ def evaluate_card(zip_path: Path, game: str, episodes: int, seed: int,
         "sticky_score_std": float(sticky.std()),
         "sticky_scores": sticky.tolist(),
         **action_distribution(counts, action_labels(game)),
+        "sampling": sampling_scores(zip_path, game, episodes, seed),
     }
 
 

@@ -11,14 +11,32 @@ import os
 import re
 from pathlib import Path
 
+from bc_lightning.field_checks import FieldValueError
 from bc_lightning.games import check_game
 from bc_lightning.players.player_interface import PlayerLoadError
 from bc_lightning.players.loader import FilePlayer, load_player
 from bc_lightning.players.play_mode import PlayMode
+from bc_lightning.utils import not_a_file
 
 log = logging.getLogger(__name__)
 
 EMBEDDED_DIR = Path(__file__).resolve().parent / "embedded"
+
+
+def check_player_kwargs(**kw) -> None:
+    """The ranges of a player source's settings, before any file is read (the config schema
+    calls it as each source's ``check_kwargs``): the play mode's, the pin's form, a file that exists."""
+    PlayMode.from_args(kw.get("policy"), kw.get("temperature"), kw.get("epsilon"))
+    pin = kw.get("sha256")
+    if pin is not None and not re.fullmatch(r"[0-9a-fA-F]{64}", str(pin)):
+        raise FieldValueError("sha256", pin, "the whole digest, 64 hex digits (sha256sum <file> prints it), or null "
+                                             "for no pin")
+    if "path" in kw:
+        if not kw["path"]:
+            raise FieldValueError("path", kw["path"], "<agent.zip>: player=file needs the path of an SB3 zip or "
+                                                      "SB2 zoo .pkl")
+        if why := not_a_file(str(kw["path"])):
+            raise FieldValueError("path", kw["path"], f"an SB3 agent .zip or SB2 zoo .pkl file (it {why})")
 
 
 def play_mode(policy: str | None, temperature: float | None, epsilon: float | None) -> PlayMode:
@@ -146,3 +164,9 @@ def load_hub(game: str, cache_dir: str | None = None, trust_pickle: bool = False
     log.info("player=hub: %s at revision %s", repo_id, revision)
     return load_player(local, game, trust_pickle=trust_pickle, sha256=sha256, name=f"hub-{repo_id}",
                        source="hub", revision=revision, play=play)
+
+
+# Each source's settings are checked by the config schema before the file is read.
+load_file.check_kwargs = check_player_kwargs
+load_embedded.check_kwargs = check_player_kwargs
+load_hub.check_kwargs = check_player_kwargs
