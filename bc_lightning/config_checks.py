@@ -21,17 +21,17 @@ from bc_lightning.data.datamodule_factory import trajectories_needed
 from bc_lightning.data.protocol import Protocol
 from bc_lightning.data.store import DatasetError
 from bc_lightning.evaluation.algorithm1 import Condition, SeedOverlapError, check_seeds
-from bc_lightning.models import MODELS
+from bc_lightning.model_names import model_name_of
 from bc_lightning.utils import not_a_file
 
 
-def model_name_of(cfg: DictConfig) -> str:
+def model_name(cfg: DictConfig) -> str:
     """``combined``, ``cnn`` or ``separate`` from ``model._target_``; ConfigError for anything else."""
-    target = str(cfg.model.get("_target_"))
-    for name, cls in MODELS.items():
-        if target.rsplit(".", 1)[-1] == cls.__name__:
-            return name
-    raise ConfigError(f"model._target_={target!r} is invalid: choose model=combined, model=cnn or model=separate.")
+    name = model_name_of(cfg)
+    if name is None:
+        raise ConfigError(f"model._target_={cfg.model.get('_target_')!r} is invalid: choose model=combined, model=cnn "
+                          "or model=separate.")
+    return name
 
 
 def check_split(cfg: DictConfig) -> None:
@@ -114,7 +114,7 @@ def _check_resume(cfg: DictConfig, model_name: str) -> None:
         check_ckpt(ckpt, cfg, model_name)
 
 
-def _algorithm1_callback(cfg: DictConfig):
+def algorithm1_callback(cfg: DictConfig):
     """The Algorithm-1 callback's config when the run instantiates one (a node with a _target_)."""
     alg1 = (cfg.get("callbacks") or {}).get("algorithm1")
     # An experiment's overrides of a removed callback (identify's `algorithm1: null` under
@@ -125,11 +125,11 @@ def _algorithm1_callback(cfg: DictConfig):
 def check_train(cfg: DictConfig) -> None:
     """Everything ``python -m bc_lightning.train`` reads, the evaluation conditions included."""
     validate(cfg, "train")
-    name = model_name_of(cfg)
+    name = model_name(cfg)
     check_model_fits_game(cfg)
     check_split(cfg)
     check_separate_epochs(cfg, name)
-    alg1 = _algorithm1_callback(cfg)
+    alg1 = algorithm1_callback(cfg)
     if alg1 is not None:
         need = trajectories_needed(Protocol.from_config(cfg.data.protocol), cfg.data.split, cfg.data.train_trajectories)
         check_eval_seeds(cfg, alg1.conditions, force=bool(alg1.force), trajectories=need)

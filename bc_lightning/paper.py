@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from bc_lightning.env_rules import PAPER_RULES
+from bc_lightning.model_names import model_name_of
 
 #: Table III: game -> model -> (interpolatory %, extrapolatory %).
 TABLE3: dict[str, dict[str, tuple[float, float]]] = {
@@ -83,12 +84,6 @@ def _protocol_differences(prefix: str, ours, paper: dict, unit: str) -> list[str
     return out
 
 
-def _model_name(cfg) -> str | None:
-    target = str((cfg.get("model") or {}).get("_target_", ""))
-    cls = target.rsplit(".", 1)[-1]
-    return {"CombinedVAE": "combined", "CNNImitator": "cnn", "SeparateVAE": "separate"}.get(cls)
-
-
 def _training_differences(cfg) -> list[str]:
     """Epochs, batch limits, debug mode, batch size, precision and the model's Table II values."""
     out = []
@@ -99,7 +94,7 @@ def _training_differences(cfg) -> list[str]:
     if cfg.get("epochs") is not None and cfg.get("epochs") != PROTOCOL["epochs"]:
         out.append(f"epochs {cfg.get('epochs')} (paper {PROTOCOL['epochs']})")
     trainer = cfg.get("trainer") or {}
-    model = _model_name(cfg)
+    model = model_name_of(cfg)
     max_epochs = trainer.get("max_epochs")
     if (max_epochs is not None and max_epochs != cfg.get("epochs") and model != "separate"
             and max_epochs != PROTOCOL["epochs"]):

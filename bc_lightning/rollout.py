@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bc_lightning.envs import LockstepEnv
-from bc_lightning.players.player_interface import Player, act_policy
+from bc_lightning.players.player_interface import Player, PolicyStep, act_policy
 
 log = logging.getLogger(__name__)
 
@@ -87,6 +87,22 @@ class Episode:
         return np.stack([np.stack(self.policy), np.stack(self.network)], axis=1).astype(np.float32)
 
 
+def _record_decision(ep: Episode, i: int, obs: np.ndarray | None, decision: PolicyStep, extra: dict) -> None:
+    """Append slot ``i``'s step to its episode: the newest frame (unless ``obs`` is None), the
+    player's choice and distribution, and each observer's action and log-probabilities."""
+    if obs is not None:
+        ep.frames.append(obs[i, -1].copy())
+    ep.selected.append(int(decision.actions[i]))
+    if decision.policy is not None:
+        ep.policy.append(decision.policy[i])
+        ep.network.append(decision.network[i])
+    for k, v in extra.items():
+        if isinstance(v, tuple):
+            v, logp = v
+            ep.extra_logp.setdefault(k, []).append(logp[i])
+        ep.extras[k].append(int(v[i]))
+
+
 def rollout(
     env: LockstepEnv,
     player: Player,
@@ -130,18 +146,7 @@ def rollout(
         selected[:] = decision.actions
         extra = {k: f(obs, keys) for k, f in observers.items()}
         for i in active:
-            ep = episodes[i]
-            if keep_frames:
-                ep.frames.append(obs[i, -1].copy())
-            ep.selected.append(int(selected[i]))
-            if decision.policy is not None:
-                ep.policy.append(decision.policy[i])
-                ep.network.append(decision.network[i])
-            for k, v in extra.items():
-                if isinstance(v, tuple):
-                    v, logp = v
-                    ep.extra_logp.setdefault(k, []).append(logp[i])
-                ep.extras[k].append(int(v[i]))
+            _record_decision(episodes[i], i, obs if keep_frames else None, decision, extra)
         res = env.step(selected)
         steps += len(active)
         ended = []

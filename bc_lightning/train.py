@@ -19,6 +19,7 @@ from omegaconf import DictConfig
 from bc_lightning import conf_dir
 from bc_lightning.cli_errors import cli_errors, run_cli
 from bc_lightning.config_checks import check_train
+from bc_lightning.model_names import model_name_of
 from bc_lightning.console import quiet_console, remove_empty_run_folder
 # The library's training run; re-exported, so that ``from bc_lightning.train import train`` works.
 from bc_lightning.training import ResumeError, fit, format_summary, resume_command, train  # noqa: F401
@@ -51,9 +52,7 @@ def train_point(cfg: DictConfig) -> dict:
         reason = point_failure(e)
         if reason is None:
             raise
-        from bc_lightning.config_checks import model_name_of
-
-        return failed_point(out_dir, str(cfg.game.name), model_name_of(cfg), reason, time.time() - t0)
+        return failed_point(out_dir, str(cfg.game.name), model_name_of(cfg) or "?", reason, time.time() - t0)
 
 
 @hydra.main(version_base="1.3", config_path=str(conf_dir()), config_name="train")

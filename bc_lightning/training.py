@@ -17,8 +17,9 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from bc_lightning.config_checks import check_train
+from bc_lightning.config_checks import algorithm1_callback, check_train
 from bc_lightning.console import rerun_command
+from bc_lightning.model_names import model_name_of
 from bc_lightning.paper import join_label, protocol_deviations
 from bc_lightning.results_format import write_results_json
 from bc_lightning.recorded_paths import read_results_json
@@ -155,7 +156,6 @@ def _player_or_skip(cfg: DictConfig, game: str, out_dir: Path):
     """
     from hydra.utils import instantiate
 
-    from bc_lightning.models import MODELS
     from bc_lightning.players import PlayerLoadError
 
     try:
@@ -165,7 +165,7 @@ def _player_or_skip(cfg: DictConfig, game: str, out_dir: Path):
         if not (cfg.get("skip_missing_player") and isinstance(cause, PlayerLoadError)):
             raise
     log.warning("skipping %s: %s", game, cause)
-    model_name = next((k for k, v in MODELS.items() if cfg.model._target_.endswith("." + v.__name__)), "?")
+    model_name = model_name_of(cfg) or "?"
     results = {"game": game, "model": model_name, "status": "skipped: no player", "reason": str(cause)}
     out_dir.mkdir(parents=True, exist_ok=True)
     write_results_json(out_dir / "results.json", results)
@@ -267,11 +267,10 @@ def train(cfg: DictConfig) -> dict:
 
 def _label(cfg: DictConfig, player=None) -> str | None:
     """How this run departs from the paper's protocol (``None``: it does not)."""
-    callbacks = cfg.get("callbacks") or {}
-    alg1 = [c for c in callbacks.values() if c is not None and "Algorithm1" in str(c.get("_target_", ""))]
+    alg1 = algorithm1_callback(cfg)
     # The conditions the callback really plays, which a direct override of the callback may change.
-    conditions = dict(alg1[0].conditions) if alg1 else None
-    return join_label(protocol_deviations(cfg, evaluation=bool(alg1), player=player, conditions=conditions))
+    conditions = dict(alg1.conditions) if alg1 is not None else None
+    return join_label(protocol_deviations(cfg, evaluation=alg1 is not None, player=player, conditions=conditions))
 
 
 #: The hyperparameters in TensorBoard's HParams tab: what tells two runs apart, nothing else.

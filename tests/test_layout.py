@@ -73,3 +73,11 @@ def test_no_import_cycle_among_the_packages_modules():
         if v not in index:
             visit(v)
     assert not cycles, "modules that import each other:\n" + "\n".join(" <-> ".join(c) for c in cycles)
+
+
+def test_the_model_names_match_the_registry():
+    """bc_lightning.model_names (read without torch) names the classes of bc_lightning.models.MODELS."""
+    from bc_lightning.model_names import MODEL_CLASS_NAMES
+    from bc_lightning.models import MODELS
+
+    assert MODEL_CLASS_NAMES == {name: cls.__name__ for name, cls in MODELS.items()}

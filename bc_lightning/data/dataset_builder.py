@@ -147,64 +147,74 @@ def ensure_dataset(
     n = protocol.trajectories if trajectories is None else int(trajectories)
     root = Path(cache_root).expanduser() / dataset_name(game, player, protocol)
     t0 = time.time()
-    generated = 0
     with _lock(root) as writable:
-        manifest_p = root / "manifest.json"
-        target = n
-        if manifest_p.is_file():
-            try:
-                reader = DatasetReader(root, game=game, player_identity=player.identity, verify="none")
-            except DatasetError as e:
-                raise DatasetError(f"{e} Use another data.cache_root, or delete {root} to regenerate it.") from e
-            # Trajectories whose record was deleted (what a damaged file's error advises) are
-            # regenerated, and the manifest is rewritten with all it listed.
-            deleted = [r["index"] for r in reader.records if not traj_paths(root, r["index"])[2].is_file()]
-            if len(reader) >= n and not deleted:
-                reader = DatasetReader(root, game=game, player_identity=player.identity, verify=verify,
-                                       trajectories=n)
-                log.info("reusing dataset %s (%d of its %d trajectories)", root, n, len(reader.manifest["trajectories"]))
-                return reader, _info(reader.records, root, 0, 0.0, False)
-            if deleted:
-                log.warning("regenerating deleted trajectories %s of %s", deleted, root)
-            target = max(n, len(reader))
+        reader, target = _reusable(root, game, player, n, verify)
+        if reader is not None:
+            return reader, _info(reader.records, root, 0, 0.0, False)
         if not writable:
             raise DatasetError(
                 f"the dataset at {root} is missing or incomplete, and {root} cannot be written. Set "
                 "data.cache_root=<a writable folder> (or generate it there first).")
-        done = committed_records(root)
-        for rec in list(done.values()):
-            if rec["index"] < target:
-                try:
-                    check_trajectory_files(root, rec, full=True)
-                except DatasetError as e:
-                    log.warning("%s; regenerating trajectory %d", e, rec["index"])
-                    (root / "trajectories" / f"{rec['index']:05d}.json").unlink()
-                    done.pop(rec["index"])
-        todo = [s for s in protocol.specs(target) if s.index not in done]
-        if done:
-            log.info("resuming %s: %d of %d trajectories already committed", root, len(done), target)
-        if todo:
-            env = make_vec_env(
-                game,
-                min(n_envs, len(todo)),
-                protocol.rules,
-                workers=workers,
-            )
-            log.info("generating %d trajectories of %s with %s into %s", len(todo), game, player.name, root)
-            with progress(len(todo), f"generating {game}", "trajectories") as bar:
-                def commit(ep) -> None:
-                    done[ep.spec.index] = write_trajectory(root, ep)
-                    bar.advance(1, steps=len(ep))
-
-                generated = rollout(env, player, todo, commit)
-            env.close()
+        done, generated, played = _generate_missing(root, game, player, protocol, target, n_envs, workers)
         records = [done[i] for i in range(target)]
         # Committed trajectories beyond n (from a larger earlier request) stay listed.
         while len(records) in done:
             records.append(done[len(records)])
-        atomic_write_json(manifest_p, _manifest(game, player, protocol, records))
+        atomic_write_json(root / "manifest.json", _manifest(game, player, protocol, records))
         reader = DatasetReader(root, game=game, player_identity=player.identity, verify="none", trajectories=n)
-    return reader, _info(records[:n], root, generated, time.time() - t0, bool(todo))
+    return reader, _info(records[:n], root, generated, time.time() - t0, played)
+
+
+def _reusable(root: Path, game: str, player: Player, n: int, verify: str) -> tuple[DatasetReader | None, int]:
+    """A reader over the first ``n`` trajectories when the folder holds them all, else ``None``
+    and how many trajectories the folder must hold once completed (at least ``n``)."""
+    manifest_p = root / "manifest.json"
+    if not manifest_p.is_file():
+        return None, n
+    try:
+        reader = DatasetReader(root, game=game, player_identity=player.identity, verify="none")
+    except DatasetError as e:
+        raise DatasetError(f"{e} Use another data.cache_root, or delete {root} to regenerate it.") from e
+    # Trajectories whose record was deleted (what a damaged file's error advises) are
+    # regenerated, and the manifest is rewritten with all it listed.
+    deleted = [r["index"] for r in reader.records if not traj_paths(root, r["index"])[2].is_file()]
+    if len(reader) >= n and not deleted:
+        reader = DatasetReader(root, game=game, player_identity=player.identity, verify=verify, trajectories=n)
+        log.info("reusing dataset %s (%d of its %d trajectories)", root, n, len(reader.manifest["trajectories"]))
+        return reader, n
+    if deleted:
+        log.warning("regenerating deleted trajectories %s of %s", deleted, root)
+    return None, max(n, len(reader))
+
+
+def _generate_missing(root: Path, game: str, player: Player, protocol: Protocol, target: int, n_envs: int,
+                      workers: int) -> tuple[dict[int, dict], int, bool]:
+    """Play every trajectory below ``target`` that is not committed (or is damaged): returns the
+    records of all committed trajectories, the steps generated and whether any was played."""
+    done = committed_records(root)
+    for rec in list(done.values()):
+        if rec["index"] < target:
+            try:
+                check_trajectory_files(root, rec, full=True)
+            except DatasetError as e:
+                log.warning("%s; regenerating trajectory %d", e, rec["index"])
+                (root / "trajectories" / f"{rec['index']:05d}.json").unlink()
+                done.pop(rec["index"])
+    todo = [s for s in protocol.specs(target) if s.index not in done]
+    if done:
+        log.info("resuming %s: %d of %d trajectories already committed", root, len(done), target)
+    generated = 0
+    if todo:
+        env = make_vec_env(game, min(n_envs, len(todo)), protocol.rules, workers=workers)
+        log.info("generating %d trajectories of %s with %s into %s", len(todo), game, player.name, root)
+        with progress(len(todo), f"generating {game}", "trajectories") as bar:
+            def commit(ep) -> None:
+                done[ep.spec.index] = write_trajectory(root, ep)
+                bar.advance(1, steps=len(ep))
+
+            generated = rollout(env, player, todo, commit)
+        env.close()
+    return done, generated, bool(todo)
 
 
 def _info(records: list[dict], root: Path, steps: int, wall: float, generated: bool) -> dict:

@@ -183,11 +183,7 @@ def evaluate(
         return _evaluate_imitator_driven(player, imitators, game, cond, full_games, n_envs=n_envs,
                                          workers=workers, training_seeds=training_seeds, force=force)
     na = n_actions(game)
-    check_player_fits(player, game, na)
-    for name, m in imitators.items():
-        got = int(getattr(m, "n_actions", getattr(getattr(m, "hparams", {}), "n_actions", na)))
-        if got != na:
-            raise ValueError(f"imitator {name!r} predicts {got} actions, but {game} has {na}.")
+    _check_fits(player, imitators, game, na)
     check_seeds(cond, training_seeds, force=force)
     # The VAE imitators predict from a sampled z: each gets its own noise from (episode seed,
     # step, name), so no run setting changes a number and training's RNG is left alone.
@@ -205,29 +201,41 @@ def evaluate(
     env.close()
     episodes.sort(key=lambda e: e.spec.index)
     baseline = majority_baseline(episodes, na)
-    out = {}
-    for name in imitators:
-        rows = [_episode_row(ep, name, na) for ep in episodes]
-        conf = np.zeros((na, na), np.int64)
-        for ep in episodes:
-            np.add.at(conf, (np.asarray(ep.selected, np.int64), np.asarray(ep.extras[name], np.int64)), 1)
-        acc_mean, acc_se2 = mean_se2([r["accuracy"] for r in rows])
-        out[name] = {
-            "condition": cond.name,
-            "mean": acc_mean,
-            "se2": acc_se2,
-            "episodes": len(rows),
-            "steps": int(steps),
-            "nonrepeated_mean": float(np.nanmean([r["nonrepeated_accuracy"] for r in rows])),
-            "player_score_mean": float(np.mean([r["player_score"] for r in rows])),
-            "wall_time_s": round(wall, 2),
-            "steps_per_s": round(steps / wall, 1),
-            **_ceiling_summary(rows, acc_mean),
-            "per_episode": rows,
-            "confusion": conf.tolist(),
-            "majority_baseline": baseline,
-        }
-    return out
+    return {name: _imitator_summary(episodes, name, na, cond.name, steps, wall, baseline) for name in imitators}
+
+
+def _imitator_summary(episodes: Sequence[Episode], name: str, na: int, condition: str, steps: int, wall: float,
+                      baseline: dict) -> dict:
+    """One imitator's figures over a condition's episodes (see :func:`evaluate`)."""
+    rows = [_episode_row(ep, name, na) for ep in episodes]
+    conf = np.zeros((na, na), np.int64)
+    for ep in episodes:
+        np.add.at(conf, (np.asarray(ep.selected, np.int64), np.asarray(ep.extras[name], np.int64)), 1)
+    acc_mean, acc_se2 = mean_se2([r["accuracy"] for r in rows])
+    return {
+        "condition": condition,
+        "mean": acc_mean,
+        "se2": acc_se2,
+        "episodes": len(rows),
+        "steps": int(steps),
+        "nonrepeated_mean": float(np.nanmean([r["nonrepeated_accuracy"] for r in rows])),
+        "player_score_mean": float(np.mean([r["player_score"] for r in rows])),
+        "wall_time_s": round(wall, 2),
+        "steps_per_s": round(steps / wall, 1),
+        **_ceiling_summary(rows, acc_mean),
+        "per_episode": rows,
+        "confusion": conf.tolist(),
+        "majority_baseline": baseline,
+    }
+
+
+def _check_fits(player: Player, imitators: Mapping[str, torch.nn.Module], game: str, na: int) -> None:
+    """The player and every imitator act on ``game``'s ``na`` actions."""
+    check_player_fits(player, game, na)
+    for name, m in imitators.items():
+        got = int(getattr(m, "n_actions", getattr(getattr(m, "hparams", {}), "n_actions", na)))
+        if got != na:
+            raise ValueError(f"imitator {name!r} predicts {got} actions, but {game} has {na}.")
 
 
 def _episode_row(ep: Episode, name: str, na: int) -> dict:

@@ -19,16 +19,25 @@ import logging
 import os
 import shutil
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from hydra.utils import instantiate
+
 from bc_lightning.config_checks import check_identify, check_train
+from bc_lightning.data.datamodule import StackDataset
+from bc_lightning.data.datamodule_factory import build_datamodule
+from bc_lightning.data.dataset_builder import ensure_dataset, training_seeds
 from bc_lightning.data.protocol import Protocol
-from bc_lightning.identification.calibration import fit_temperature, log_softmax
+from bc_lightning.data.store import atomic_write_json
+from bc_lightning.evaluation.algorithm1 import Condition, check_seeds, evaluate
+from bc_lightning.games import check_game, n_actions
+from bc_lightning.identification import identify_outputs
+from bc_lightning.identification.calibration import fit_temperature, log_softmax, nll
 from bc_lightning.identification.likelihood import (
     FULL,
     clone_logits,
@@ -38,8 +47,13 @@ from bc_lightning.identification.likelihood import (
     sticky_loglik,
     unigram_logp,
 )
+from bc_lightning.identification.pooled import PooledDataModule
 from bc_lightning.identification.roster import RosterEntry, parse_roster
+from bc_lightning.models import load_imitator
+from bc_lightning.paper import protocol_deviations
+from bc_lightning.players.player_interface import check_player_fits
 from bc_lightning.recorded_paths import portable_path, read_results_json
+from bc_lightning.training import fit, train
 
 log = logging.getLogger(__name__)
 
@@ -70,15 +84,11 @@ def clone_config(cfg: DictConfig, entry: RosterEntry, k: int, out_dir: Path) -> 
 
 
 def heldout_protocol(cfg: DictConfig, k: int) -> Protocol:
-    from bc_lightning.evaluation.algorithm1 import Condition
-
     cond = Condition.from_config(cfg.eval.heldout)
     return replace(cond, seed=cond.seed + k).protocol()
 
 
 def _train_or_reuse(ccfg: DictConfig, entry: RosterEntry, player) -> dict:
-    from bc_lightning.training import train
-
     res_p = Path(ccfg.paths.output_dir) / "results.json"
     if res_p.is_file():
         res = read_results_json(res_p)
@@ -100,12 +110,6 @@ def _val_logits(model, dm) -> tuple[np.ndarray, np.ndarray]:
         labels.append(act.numpy())
     na = int(model.hparams["n_actions"])
     return (np.concatenate(logits) if logits else np.zeros((0, na))), (np.concatenate(labels) if labels else np.zeros(0, np.int64))
-
-
-def _write_json(path: Path, obj) -> None:
-    from bc_lightning.data.store import atomic_write_json
-
-    atomic_write_json(path, obj)
 
 
 def _portable_spec(spec: str) -> str:
@@ -133,70 +137,109 @@ def player_card(entry: RosterEntry, player) -> dict:
     return card
 
 
+@dataclass
+class Roster:
+    """The players to tell apart, loaded and checked: entries, players, clone configs, their
+    training seeds (kept out of every evaluation) and the players' cards."""
+
+    entries: list[RosterEntry]
+    players: list
+    clone_cfgs: list[DictConfig]
+    seeds: set[int]
+    cards: list[dict]
+
+
+@dataclass
+class Clones:
+    """One clone per player, its temperature and its training data's action frequencies."""
+
+    models: list
+    temperatures: list[float]
+    action_freqs: list[np.ndarray]
+
+
 def run_identification(cfg: DictConfig) -> dict:
     """The whole pipeline; writes ``identify.json``, ``identify.md``, figures and TensorBoard in the run folder."""
-    from hydra.utils import instantiate
-
-    from bc_lightning.data.datamodule import StackDataset
-    from bc_lightning.data.dataset_builder import ensure_dataset
-    from bc_lightning.data.dataset_builder import training_seeds
-    from bc_lightning.evaluation.algorithm1 import Condition, check_seeds, evaluate
-    from bc_lightning.games import check_game, n_actions
-    from bc_lightning.identification import identify_outputs
-    from bc_lightning.models import load_imitator
-    from bc_lightning.players.player_interface import check_player_fits
-    from bc_lightning.data.datamodule_factory import build_datamodule
-
     t_start = time.time()
     check_identify(cfg)
     game = check_game(cfg.game.name)
     na = n_actions(game)
-    icfg = cfg.identify
     out_dir = Path(cfg.paths.output_dir)
     if cfg.get("torch_threads"):
         torch.set_num_threads(int(cfg.torch_threads))
-    lengths = [int(n) for n in icfg.lengths]
+    roster = load_roster(cfg, game, na, out_dir)  # everything the input can get wrong, before any step
+    walls: dict[str, float] = {}
 
-    # ---- everything that can be wrong with the input is checked before the first step is played
-    roster = parse_roster(OmegaConf.to_container(cfg.players, resolve=True), game, na, str(cfg.paths.cache_dir))
+    t0 = time.time()
+    clones, per_player = train_clones(cfg, roster, game, na)
+    walls["data_and_clones_s"] = round(time.time() - t0, 1)
+    t0 = time.time()
+    held = play_heldout(cfg, roster.players, per_player, game)
+    walls["heldout_s"] = round(time.time() - t0, 1)
+    t0 = time.time()
+    lengths = [int(n) for n in cfg.identify.lengths]
+    sticky = float(Condition.from_config(cfg.eval.heldout).rules.sticky_p)
+    scored = score_heldout(held, clones, lengths, sticky, na)
+    walls["scoring_s"] = round(time.time() - t0, 1)
+    t0 = time.time()
+    cross = cross_imitation(cfg, roster, clones, per_player, game, out_dir) if cfg.identify.cross_imitation else None
+    walls["cross_imitation_s"] = round(time.time() - t0, 1)
+    pooled = None
+    if cfg.identify.pooled_vae:  # the Combined VAE on the pooled data: the latent space coloured by player
+        t0 = time.time()
+        pooled = train_pooled_vae(cfg, roster.clone_cfgs, roster.players, out_dir)
+        walls["pooled_vae_s"] = round(time.time() - t0, 1)
+    walls["total_s"] = round(time.time() - t_start, 1)
+    result = _result(cfg, game, roster, clones, per_player, lengths, scored, cross, pooled, walls)
+    identify_outputs.write_outputs(result, out_dir, [e.name for e in roster.entries], game)
+    return result
+
+
+def load_roster(cfg: DictConfig, game: str, na: int, out_dir: Path) -> Roster:
+    """Parse and load the players, check every clone's training config and the evaluation seeds,
+    and copy the players' cards into the run folder."""
+    entries = parse_roster(OmegaConf.to_container(cfg.players, resolve=True), game, na, str(cfg.paths.cache_dir))
     players = []
-    for e in roster:
+    for e in entries:
         p = instantiate(e.config)
         check_player_fits(p, game, na)
         players.append(p)
-    ccfgs = [clone_config(cfg, e, k, out_dir) for k, e in enumerate(roster)]
+    ccfgs = [clone_config(cfg, e, k, out_dir) for k, e in enumerate(entries)]
     for c in ccfgs:  # each clone's whole training config, as train checks its own, before any clone trains
         check_train(c)
     seeds: set[int] = set()
     for c, p in zip(ccfgs, players, strict=True):
         seeds |= training_seeds(c, p)
-    cross_cond = Condition.from_config(cfg.eval.interpolatory)
+    force = bool(cfg.identify.force)
     held_cond = Condition.from_config(cfg.eval.heldout)
-    for k in range(len(roster)):
-        check_seeds(replace(held_cond, seed=held_cond.seed + k), seeds, force=bool(icfg.force))
-    if icfg.cross_imitation:
-        check_seeds(cross_cond, seeds, force=bool(icfg.force))
+    for k in range(len(entries)):
+        check_seeds(replace(held_cond, seed=held_cond.seed + k), seeds, force=force)
+    if cfg.identify.cross_imitation:
+        check_seeds(Condition.from_config(cfg.eval.interpolatory), seeds, force=force)
     out_dir.mkdir(parents=True, exist_ok=True)
-    cards = [player_card(e, p) for e, p in zip(roster, players, strict=True)]
+    cards = [player_card(e, p) for e, p in zip(entries, players, strict=True)]
     (out_dir / "players").mkdir(exist_ok=True)
     for c in cards:
         if "card_file" in c:
             shutil.copyfile(c["card_file"], out_dir / "players" / f"{c['name']}.json")
-    walls: dict[str, float] = {}
+    return Roster(entries, players, ccfgs, seeds, cards)
 
-    # ---- 1-2. datasets, clones, temperatures, action frequencies
-    t0 = time.time()
-    clones, temps, freqs, per_player = [], [], [], []
-    for k, (e, p, c) in enumerate(zip(roster, players, ccfgs, strict=True)):
-        log.info("player %d/%d %s: data and clone", k + 1, len(roster), e.name)
+
+def train_clones(cfg: DictConfig, roster: Roster, game: str, na: int) -> tuple[Clones, list[dict]]:
+    """Stages 1-2: each player's dataset and clone, the clone's temperature and the data's action
+    frequencies; and per player the record the results keep."""
+    clones = Clones([], [], [])
+    per_player = []
+    for k, (e, p, c) in enumerate(zip(roster.entries, roster.players, roster.clone_cfgs, strict=True)):
+        log.info("player %d/%d %s: data and clone", k + 1, len(roster.entries), e.name)
         res = _train_or_reuse(c, e, p)
         model = load_imitator(res["checkpoints"]["best"], game=game, n_actions=na)
         dm, info = build_datamodule(c, p)
         logits, labels = _val_logits(model, dm)
-        temp = fit_temperature(logits, labels) if icfg.calibrate else 1.0
-        clones.append(model)
-        temps.append(temp)
-        freqs.append(dm.train_set.actions)
+        temp = fit_temperature(logits, labels) if cfg.identify.calibrate else 1.0
+        clones.models.append(model)
+        clones.temperatures.append(temp)
+        clones.action_freqs.append(dm.train_set.actions)
         per_player.append({
             "dataset": info["dataset_dir"], **dm.counts(),
             "clone_run": c.paths.output_dir, "clone_checkpoint": res["checkpoints"]["best"],
@@ -207,55 +250,40 @@ def run_identification(cfg: DictConfig) -> dict:
             "clone_wall_time_s": res.get("wall_time_s"),
         })
         log.info("%s: clone val acc %s, T = %.3g", e.name, res.get("val_acc_best"), temp)
-    walls["data_and_clones_s"] = round(time.time() - t0, 1)
+    return clones, per_player
 
-    # ---- 3. held-out trajectories
-    t0 = time.time()
+
+def play_heldout(cfg: DictConfig, players: list, per_player: list[dict], game: str) -> list:
+    """Stage 3: each player's held-out trajectories (player k from seed ``eval.heldout.seed + k``)."""
     held = []
     for k, p in enumerate(players):
-        reader, info = ensure_dataset(game, p, heldout_protocol(cfg, k), cfg.data.cache_root, n_envs=int(icfg.n_envs),
-                                      workers=int(icfg.workers), verify=cfg.data.verify)
+        reader, info = ensure_dataset(game, p, heldout_protocol(cfg, k), cfg.data.cache_root,
+                                      n_envs=int(cfg.identify.n_envs), workers=int(cfg.identify.workers),
+                                      verify=cfg.data.verify)
         held.append(reader)
         per_player[k]["heldout_dataset"] = info["dataset_dir"]
         per_player[k]["heldout_trajectories"] = len(reader)
         per_player[k]["heldout_steps"] = info["summary"]["steps"]
         per_player[k]["heldout_mean_length"] = info["summary"]["steps"] / max(len(reader), 1)
-    walls["heldout_s"] = round(time.time() - t0, 1)
+    return held
 
-    # ---- 4-5. scores and identification
-    t0 = time.time()
-    sticky = float(held_cond.rules.sticky_p)
+
+def score_heldout(held: list, clones: Clones, lengths: list[int], sticky: float, na: int) -> dict:
+    """Stages 4-5: every held-out trajectory scored under every clone and action-frequency
+    baseline; the identification accuracy per method and prefix length, and the full-length
+    confusion. Returns ``accuracy``, ``confusion``, ``truth`` (the true player per trajectory)
+    and ``lengths`` (each trajectory's)."""
     scores = {m: {n: [] for n in [*lengths, FULL]} for m in METHODS}
     truth, traj_len = [], []
-    uni = [unigram_logp(f, na, 1)[0] for f in freqs]
+    uni = [unigram_logp(f, na, 1)[0] for f in clones.action_freqs]
     for j, reader in enumerate(held):
         for i in range(len(reader)):
-            rec = reader.records[i]
-            L = int(rec["length"])
-            obs, sel = StackDataset(reader, [i])[np.arange(L)]
-            sel = sel.numpy()
-            taken = reader.trajectory(i).labels["taken"].astype(np.int64)
-            prev_known = int(rec["random_actions"]) > 0
-            row = {m: [] for m in METHODS}
-            for k, model in enumerate(clones):
-                logits = clone_logits(model, obs)
-                lp_raw = log_softmax(logits)
-                lp = log_softmax(logits / temps[k])
-                u = np.broadcast_to(uni[k], (L, na))
-                step = {
-                    "clone_selected": selected_loglik(lp, sel),
-                    "clone_taken": sticky_loglik(lp, taken, sticky, previous_known=prev_known),
-                    "clone_selected_raw": selected_loglik(lp_raw, sel),
-                    "unigram_selected": selected_loglik(u, sel),
-                    "unigram_taken": sticky_loglik(u, taken, sticky, previous_known=prev_known),
-                }
-                for m, s in step.items():
-                    row[m].append(prefix_scores(s, lengths))
+            row = _trajectory_scores(reader, i, clones, uni, lengths, sticky, na)
             for m in METHODS:
                 for n in [*lengths, FULL]:
                     scores[m][n].append([r[n] for r in row[m]])
             truth.append(j)
-            traj_len.append(L)
+            traj_len.append(int(reader.records[i]["length"]))
     truth_a = np.asarray(truth)
     accuracy, confusion = {}, {}
     for m in METHODS:
@@ -265,49 +293,76 @@ def run_identification(cfg: DictConfig) -> dict:
             accuracy[m][str(n)] = acc
             if n == FULL:
                 confusion[m] = conf.tolist()
-    walls["scoring_s"] = round(time.time() - t0, 1)
+    return {"accuracy": accuracy, "confusion": confusion, "truth": truth, "lengths": traj_len}
 
-    # ---- cross-imitation: clone k's Algorithm-1 accuracy when player j drives
-    t0 = time.time()
-    cross = None
-    if icfg.cross_imitation:
-        named = {e.name: m for e, m in zip(roster, clones, strict=True)}
-        cross = []
-        for j, (e, p) in enumerate(zip(roster, players, strict=True)):
-            cache = out_dir / "cross" / f"{e.name}.json"
-            got = json.loads(cache.read_text()) if cache.is_file() else None
-            if not got or list(got.get("clones", {})) != list(named) or got.get("condition") != OmegaConf.to_container(cfg.eval.interpolatory):
-                res = evaluate(p, named, game, cross_cond, n_envs=int(icfg.n_envs), workers=int(icfg.workers),
-                               training_seeds=seeds, force=bool(icfg.force))
-                got = {"driver": e.name, "condition": OmegaConf.to_container(cfg.eval.interpolatory),
-                       "clones": {n: {"mean": r["mean"], "se2": r["se2"], "steps": r["steps"],
-                                      "player_score_mean": r["player_score_mean"]} for n, r in res.items()}}
-                cache.parent.mkdir(exist_ok=True)
-                _write_json(cache, got)
-            cross.append([got["clones"][n]["mean"] for n in named])
-            per_player[j]["cross_player_score_mean"] = next(iter(got["clones"].values()))["player_score_mean"]
-    walls["cross_imitation_s"] = round(time.time() - t0, 1)
 
-    # ---- the Combined VAE on the pooled data (the latent space coloured by player)
-    pooled = None
-    if icfg.pooled_vae:
-        t0 = time.time()
-        pooled = train_pooled_vae(cfg, ccfgs, players, out_dir)
-        walls["pooled_vae_s"] = round(time.time() - t0, 1)
-    walls["total_s"] = round(time.time() - t_start, 1)
+def _trajectory_scores(reader, i: int, clones: Clones, uni: list[np.ndarray], lengths: list[int], sticky: float,
+                       na: int) -> dict[str, list[dict]]:
+    """One held-out trajectory's prefix scores, per method, under each clone k (list index k)."""
+    rec = reader.records[i]
+    L = int(rec["length"])
+    obs, sel = StackDataset(reader, [i])[np.arange(L)]
+    sel = sel.numpy()
+    taken = reader.trajectory(i).labels["taken"].astype(np.int64)
+    prev_known = int(rec["random_actions"]) > 0
+    row: dict[str, list[dict]] = {m: [] for m in METHODS}
+    for k, model in enumerate(clones.models):
+        logits = clone_logits(model, obs)
+        lp_raw = log_softmax(logits)
+        lp = log_softmax(logits / clones.temperatures[k])
+        u = np.broadcast_to(uni[k], (L, na))
+        step = {
+            "clone_selected": selected_loglik(lp, sel),
+            "clone_taken": sticky_loglik(lp, taken, sticky, previous_known=prev_known),
+            "clone_selected_raw": selected_loglik(lp_raw, sel),
+            "unigram_selected": selected_loglik(u, sel),
+            "unigram_taken": sticky_loglik(u, taken, sticky, previous_known=prev_known),
+        }
+        for m, s in step.items():
+            row[m].append(prefix_scores(s, lengths))
+    return row
 
-    k_players = len(roster)
-    result = {
+
+def cross_imitation(cfg: DictConfig, roster: Roster, clones: Clones, per_player: list[dict], game: str,
+                    out_dir: Path) -> list[list[float]]:
+    """Clone k's Algorithm-1 accuracy when player j drives (``eval.interpolatory``): the matrix
+    [j][k]. Each driver's row is kept in ``cross/<name>.json`` and reused by a rerun."""
+    named = {e.name: m for e, m in zip(roster.entries, clones.models, strict=True)}
+    condition = OmegaConf.to_container(cfg.eval.interpolatory)
+    cross = []
+    for j, (e, p) in enumerate(zip(roster.entries, roster.players, strict=True)):
+        cache = out_dir / "cross" / f"{e.name}.json"
+        got = json.loads(cache.read_text()) if cache.is_file() else None
+        if not got or list(got.get("clones", {})) != list(named) or got.get("condition") != condition:
+            res = evaluate(p, named, game, Condition.from_config(cfg.eval.interpolatory),
+                           n_envs=int(cfg.identify.n_envs), workers=int(cfg.identify.workers),
+                           training_seeds=roster.seeds, force=bool(cfg.identify.force))
+            got = {"driver": e.name, "condition": condition,
+                   "clones": {n: {"mean": r["mean"], "se2": r["se2"], "steps": r["steps"],
+                                  "player_score_mean": r["player_score_mean"]} for n, r in res.items()}}
+            cache.parent.mkdir(exist_ok=True)
+            atomic_write_json(cache, got)
+        cross.append([got["clones"][n]["mean"] for n in named])
+        per_player[j]["cross_player_score_mean"] = next(iter(got["clones"].values()))["player_score_mean"]
+    return cross
+
+
+def _result(cfg: DictConfig, game: str, roster: Roster, clones: Clones, per_player: list[dict], lengths: list[int],
+            scored: dict, cross, pooled, walls: dict) -> dict:
+    """identify.json's content."""
+    k_players = len(roster.entries)
+    return {
         "game": game,
         "K": k_players,
-        "players": [{**c, **pp} for c, pp in zip(cards, per_player, strict=True)],
-        "model": str(clones[0].hparams.get("model_name")),
+        "players": [{**c, **pp} for c, pp in zip(roster.cards, per_player, strict=True)],
+        "model": str(clones.models[0].hparams.get("model_name")),
         "lengths": [*lengths, FULL],
         "methods": METHODS,
-        "accuracy": accuracy,
+        "accuracy": scored["accuracy"],
         "chance": 1.0 / k_players,
-        "confusion_full": confusion,
-        "heldout": {"trajectories": len(truth), "mean_length": float(np.mean(traj_len)) if traj_len else 0.0,
+        "confusion_full": scored["confusion"],
+        "heldout": {"trajectories": len(scored["truth"]),
+                    "mean_length": float(np.mean(scored["lengths"])) if scored["lengths"] else 0.0,
                     "condition": OmegaConf.to_container(cfg.eval.heldout)},
         "cross_imitation": {"matrix": cross, "rows": "driver (player j)", "cols": "clone k",
                             "condition": OmegaConf.to_container(cfg.eval.interpolatory)} if cross is not None else None,
@@ -316,15 +371,11 @@ def run_identification(cfg: DictConfig) -> dict:
         "seed": int(cfg.seed),
         "wall_times": walls,
     }
-    identify_outputs.write_outputs(result, out_dir, [e.name for e in roster], game)
-    return result
 
 
 def _label(cfg: DictConfig) -> str | None:
     """The clones' and the cross-imitation's departures from the paper's protocol (the held-out
     identification trajectories have no counterpart in the paper)."""
-    from bc_lightning.paper import protocol_deviations
-
     lc = copy.deepcopy(cfg)
     OmegaConf.set_struct(lc, False)
     lc.eval = {"interpolatory": cfg.eval.interpolatory} if cfg.identify.cross_imitation else {}
@@ -334,8 +385,6 @@ def _label(cfg: DictConfig) -> str | None:
 
 
 def _nll(logits: np.ndarray, labels: np.ndarray, t: float) -> float | None:
-    from bc_lightning.identification.calibration import nll
-
     return nll(logits, labels, t) if len(labels) else None
 
 
@@ -343,9 +392,6 @@ def train_pooled_vae(cfg: DictConfig, ccfgs: list[DictConfig], players: list, ou
     """Fit the Combined VAE (``identify.pooled_model``) on all players' training splits pooled."""
     import lightning as L
 
-    from bc_lightning.data.datamodule_factory import build_datamodule
-    from bc_lightning.identification.pooled import PooledDataModule
-    from bc_lightning.training import fit
 
     run = out_dir / "pooled_vae"
     best = run / "pooled.json"
@@ -374,5 +420,5 @@ def train_pooled_vae(cfg: DictConfig, ccfgs: list[DictConfig], players: list, ou
         trainer.save_checkpoint(path)
     got = {"checkpoint": path, "model": str(model.hparams.get("model_name")), **dm.counts(),
            "val_acc": float(trainer.callback_metrics["val/acc"]) if "val/acc" in trainer.callback_metrics else None}
-    _write_json(best, got)
+    atomic_write_json(best, got)
     return got

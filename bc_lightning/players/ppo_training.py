@@ -268,6 +268,59 @@ def evaluate_card(zip_path: Path, game: str, episodes: int, seed: int,
     }
 
 
+class _StopAt(BaseCallback):
+    """Ends the segment at ``stop_at`` steps. The schedules keep decaying over ``steps``: SB3's
+    progress is counted against the full budget, which only stopping early (not a smaller
+    ``total_timesteps``) leaves untouched."""
+
+    def __init__(self, stop_at: int) -> None:
+        super().__init__()
+        self.stop_at = stop_at
+
+    def _on_step(self) -> bool:
+        return self.num_timesteps < self.stop_at
+
+
+class _WallClock(BaseCallback):
+    """The run's wall time over all its segments: ``prior`` seconds before this one started at
+    ``t0``. Keeps ``wall_time_s.txt`` current, at most every 10 s (an off-policy rollout is 4 steps)."""
+
+    def __init__(self, wall_file: Path, prior: float, t0: float) -> None:
+        super().__init__()
+        self.wall_file, self.prior, self.t0 = wall_file, prior, t0
+        self._last = 0.0
+
+    def seconds(self) -> float:
+        return self.prior + time.time() - self.t0
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        now = time.time()
+        if now - self._last >= 10.0:
+            self._last = now
+            self.wall_file.write_text(str(self.seconds()))
+
+
+class _RecordedCheckpoint(CheckpointCallback):
+    """SB3's checkpoints, each also noted in the history with the run's wall time so far, so a
+    snapshot shipped later (a ladder rung, a player cut at 1M steps) states its cost."""
+
+    def __init__(self, save_freq: int, save_path: str, name_prefix: str, history_file: Path, clock: _WallClock) -> None:
+        super().__init__(save_freq, save_path, name_prefix=name_prefix)
+        self.history_file, self.clock = history_file, clock
+
+    def _on_step(self) -> bool:
+        saving = self.n_calls % self.save_freq == 0
+        ok = super()._on_step()
+        if saving:
+            _append_jsonl(self.history_file, {"event": "checkpoint", "steps": int(self.num_timesteps),
+                                              "time": time.strftime("%Y-%m-%d %H:%M:%S"),
+                                              "wall_time_s": round(self.clock.seconds(), 1)})
+        return ok
+
+
 def train_player(cfg) -> dict:
     """Train (or resume, or only evaluate) a PPO player; write ``{game}.zip`` and ``{game}.json``.
 
@@ -276,25 +329,12 @@ def train_player(cfg) -> dict:
     game = check_game(cfg.game.name)
     out = Path(cfg.out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    final_zip, card_path = out / f"{game}.zip", out / f"{game}.json"
     if cfg.torch_threads:
         torch.set_num_threads(int(cfg.torch_threads))
-    device = resolve_device(str(cfg.get("device", "cpu")))
-    if not cfg.evaluate_only:
-        warn_if_bf16_is_slow(str(cfg.precision), "precision", on_cpu=device == "cpu", fp32="fp32")
-
     if cfg.evaluate_only:
-        zip_path = Path(cfg.evaluate_path) if cfg.get("evaluate_path") else final_zip
-        card = json.loads(card_path.read_text()) if card_path.is_file() and zip_path == final_zip else {"game": game}
-        card.update(evaluate_card(zip_path, game, cfg.eval_episodes, cfg.eval_seed))
-        log.info("evaluated %s: %.2f +- %.2f (random %.2f; with sticky actions %.2f)", zip_path, card["score_mean"],
-                 card["score_std"], card["random_score_mean"], card["sticky_score_mean"])
-        if cfg.get("write_card") and zip_path == final_zip:
-            tmp = card_path.with_suffix(".json.tmp")
-            tmp.write_text(json.dumps(card, indent=2) + "\n")
-            tmp.replace(card_path)
-        return card
-
+        return _evaluate_only(cfg, game, out)
+    device = resolve_device(str(cfg.get("device", "cpu")))
+    warn_if_bf16_is_slow(str(cfg.precision), "precision", on_cpu=device == "cpu", fp32="fp32")
     algo = str(cfg.get("algo", "ppo"))
     hp = cfg[algo]
     ckpt_dir = out / "checkpoints"
@@ -313,81 +353,27 @@ def train_player(cfg) -> dict:
     venv = make_sb3_vec_env(game, hp.n_envs, cfg.seed, terminal_on_life_loss=True, clip_reward=True,
                             subprocess=bool(cfg.get("subprocess_envs", False)))
     t0 = time.time()
-    prior_wall = 0.0
     wall_file = out / "wall_time_s.txt"
     if algo == "ppo":
         model = build_ppo(hp, venv, int(cfg.seed), str(cfg.get("precision", "fp32")), device)
     else:
         model = build_value_model(algo, hp, venv, int(cfg.seed), int(cfg.steps), device)
+    prior_wall = 0.0
     if resume is not None:
         log.info("resuming from %s", resume)
         load_checkpoint_weights(model, resume)
         prior_wall = float(wall_file.read_text()) if wall_file.is_file() else 0.0
-
-    class _StopAt(BaseCallback):
-        """Ends the segment at ``stop_at`` steps. The schedules keep decaying over ``steps``: SB3's
-        progress is counted against the full budget, which only stopping early (not a smaller
-        ``total_timesteps``) leaves untouched."""
-
-        def _on_step(self) -> bool:
-            return self.num_timesteps < stop_at
-
-    class _Wall(BaseCallback):
-        """Keeps ``wall_time_s.txt`` current, at most every 10 s (an off-policy rollout is 4 steps)."""
-
-        _last = 0.0
-
-        def _on_step(self) -> bool:
-            return True
-
-        def _on_rollout_end(self) -> None:
-            now = time.time()
-            if now - self._last >= 10.0:
-                self._last = now
-                wall_file.write_text(str(prior_wall + now - t0))
-
-    class _RecordedCheckpoint(CheckpointCallback):
-        """SB3's checkpoints, each also noted in the history with the run's wall time so far, so a
-        snapshot shipped later (a ladder rung, a player cut at 1M steps) states its cost."""
-
-        def _on_step(self) -> bool:
-            saving = self.n_calls % self.save_freq == 0
-            ok = super()._on_step()
-            if saving:
-                _append_jsonl(history_file, {"event": "checkpoint", "steps": int(self.num_timesteps),
-                                             "time": time.strftime("%Y-%m-%d %H:%M:%S"),
-                                             "wall_time_s": round(prior_wall + time.time() - t0, 1)})
-            return ok
-
-    # Each invocation (first run or resume) is one training segment; the card lists them all, so
-    # a player trained over several sessions says exactly how it was made.
+    clock = _WallClock(wall_file, prior_wall, t0)
     history_file = out / "history.jsonl"
-    # A killed segment leaves its "start" line without an "end" line; its steps are in the checkpoints.
-    _append_jsonl(history_file, {"event": "start", "command": _command(), "steps": int(model.num_timesteps),
-                                 "time": time.strftime("%Y-%m-%d %H:%M:%S"), "device": device, "algo": algo})
-    if algo in VALUE_ALGOS and resume is not None:
-        # The replay buffer is not checkpointed: play refill_steps with the resumed network before
-        # the first update, and say so in the history.
-        finish_checkpoint_step(model)
-        model.refill_until = int(model.num_timesteps) + refill_steps(hp)
-        _append_jsonl(history_file, {"event": "refill", "from_steps": int(model.num_timesteps),
-                                     "to_steps": model.refill_until,
-                                     "exploration_rate": round(float(model.exploration_rate), 6),
-                                     "note": "replay buffer refilled by the resumed network; no update until to_steps"})
-        log.info("refilling the replay buffer for %d steps before the first update", refill_steps(hp))
+    _start_segment(model, history_file, device, algo, hp, resumed=resume is not None)
     remaining = int(cfg.steps) - model.num_timesteps
     if remaining > 0:
-        model.learn(
-            total_timesteps=remaining,
-            reset_num_timesteps=resume is None,
-            callback=[
-                _RecordedCheckpoint(max(cfg.checkpoint_every // hp.n_envs, 1), str(ckpt_dir), name_prefix=algo),
-                _Progress(cfg.log_every),
-                _Wall(),
-                *([_StopAt()] if stop_at is not None else []),
-            ],
-        )
-    wall = prior_wall + time.time() - t0
+        checkpoints = _RecordedCheckpoint(max(cfg.checkpoint_every // hp.n_envs, 1), str(ckpt_dir), algo, history_file,
+                                          clock)
+        model.learn(total_timesteps=remaining, reset_num_timesteps=resume is None,
+                    callback=[checkpoints, _Progress(cfg.log_every), clock,
+                              *([_StopAt(stop_at)] if stop_at is not None else [])])
+    wall = clock.seconds()
     venv.close()
     _append_jsonl(history_file, {"event": "end", "steps": int(model.num_timesteps),
                                  "time": time.strftime("%Y-%m-%d %H:%M:%S"), "wall_time_s": round(time.time() - t0, 1),
@@ -400,10 +386,62 @@ def train_player(cfg) -> dict:
                  "--steps %d; the same command without stop_at resumes)", model.num_timesteps, int(cfg.steps), snap,
                  out, game, stop_at)
         return stopped(int(model.num_timesteps), wall_time_s=round(wall, 1))
+    return _finish_player(cfg, game, out, model, algo, hp, device, wall, history_file)
+
+
+def _evaluate_only(cfg, game: str, out: Path) -> dict:
+    """``evaluate_only=true``: score a player zip (the run's own by default) on the card's games;
+    ``write_card=true`` updates the run's card with the figures."""
+    final_zip, card_path = out / f"{game}.zip", out / f"{game}.json"
+    zip_path = Path(cfg.evaluate_path) if cfg.get("evaluate_path") else final_zip
+    card = json.loads(card_path.read_text()) if card_path.is_file() and zip_path == final_zip else {"game": game}
+    card.update(evaluate_card(zip_path, game, cfg.eval_episodes, cfg.eval_seed))
+    log.info("evaluated %s: %.2f +- %.2f (random %.2f; with sticky actions %.2f)", zip_path, card["score_mean"],
+             card["score_std"], card["random_score_mean"], card["sticky_score_mean"])
+    if cfg.get("write_card") and zip_path == final_zip:
+        tmp = card_path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(card, indent=2) + "\n")
+        tmp.replace(card_path)
+    return card
+
+
+def _start_segment(model, history_file: Path, device: str, algo: str, hp, *, resumed: bool) -> None:
+    """Note the segment's start in the history; a resumed value-based run first refills its buffer."""
+    # Each invocation (first run or resume) is one training segment; the card lists them all, so
+    # a player trained over several sessions says exactly how it was made. A killed segment leaves
+    # its "start" line without an "end" line; its steps are in the checkpoints.
+    _append_jsonl(history_file, {"event": "start", "command": _command(), "steps": int(model.num_timesteps),
+                                 "time": time.strftime("%Y-%m-%d %H:%M:%S"), "device": device, "algo": algo})
+    if algo in VALUE_ALGOS and resumed:
+        # The replay buffer is not checkpointed: play refill_steps with the resumed network before
+        # the first update, and say so in the history.
+        finish_checkpoint_step(model)
+        model.refill_until = int(model.num_timesteps) + refill_steps(hp)
+        _append_jsonl(history_file, {"event": "refill", "from_steps": int(model.num_timesteps),
+                                     "to_steps": model.refill_until,
+                                     "exploration_rate": round(float(model.exploration_rate), 6),
+                                     "note": "replay buffer refilled by the resumed network; no update until to_steps"})
+        log.info("refilling the replay buffer for %d steps before the first update", refill_steps(hp))
+
+
+_CARD_NOTES = {
+    "ppo": ("Optimizer state stripped; load with bc_lightning (player=file or player=embedded). "
+            "Train another player with the same command, e.g. `python -m bc_lightning.player game=MsPacman "
+            "steps=10000000 subprocess_envs=true` on a GPU machine (device=auto uses it), or on a CPU at about "
+            "1.6 h per 1M steps per core with fp32 updates."),
+    "value": ("Optimizer state and replay buffer not shipped; the target network is in the file, the greedy "
+              "player uses the online network. Load with bc_lightning (player=file or player=embedded). Each "
+              "resumed segment refilled the replay buffer before its first update (the history's refill events)."),
+}
+
+
+def _finish_player(cfg, game: str, out: Path, model, algo: str, hp, device: str, wall: float,
+                   history_file: Path) -> dict:
+    """Save the finished player without its optimizer, score it and write its card."""
+    final_zip, card_path = out / f"{game}.zip", out / f"{game}.json"
     full = out / f"{game}_with_optimizer.zip"
     model.save(full)
     strip_optimizer(full, final_zip)
-
     history = read_history(history_file)
     card = {
         "game": game,
@@ -423,16 +461,7 @@ def train_player(cfg) -> dict:
         "torch": torch.__version__,
         "file": final_zip.name,
         "file_bytes": final_zip.stat().st_size,
-        "notes": (
-            "Optimizer state stripped; load with bc_lightning (player=file or player=embedded). "
-            "Train another player with the same command, e.g. `python -m bc_lightning.player game=MsPacman "
-            "steps=10000000 subprocess_envs=true` on a GPU machine (device=auto uses it), or on a CPU at about "
-            "1.6 h per 1M steps per core with fp32 updates."
-        ) if algo == "ppo" else (
-            "Optimizer state and replay buffer not shipped; the target network is in the file, the greedy "
-            "player uses the online network. Load with bc_lightning (player=file or player=embedded). Each "
-            "resumed segment refilled the replay buffer before its first update (the history's refill events)."
-        ),
+        "notes": _CARD_NOTES["ppo" if algo == "ppo" else "value"],
     }
     card.update(evaluate_card(final_zip, game, cfg.eval_episodes, cfg.eval_seed))
     card_path.write_text(json.dumps(card, indent=2))
