@@ -308,3 +308,43 @@ def test_sweep_values_of_a_multirun_config_are_left_to_hydra():
     preflight("train", ["hparams_search=mspacman_cnn", "model.lr=0.001,0.01"], "train")
     with pytest.raises(CommandLineError, match="--multirun"):
         preflight("train", ["model.lr=0.001,0.01"], "train")
+
+
+def _options(group: str) -> list[str]:
+    return sorted(p.stem for p in (Path(conf_dir()) / group).glob("*.yaml"))
+
+
+#: Every option of every group a user swaps, composed into the command that takes it: the schema
+#: must accept what the project ships (the optuna sweep needs its plugin, not installed here).
+SHIPPED = ([("train", [f"experiment={o}"]) for o in _options("experiment")]
+           + [("train", [f"debug={o}"]) for o in _options("debug")]
+           + [("train", [f"hparams_search={o}"]) for o in _options("hparams_search") if "optuna" not in o]
+           + [("train", [f"trainer={o}"]) for o in _options("trainer")]
+           + [("train", [f"model={o}"]) for o in _options("model")]
+           + [("train", [f"player={o}", *(["player.path=README.md"] if o == "file" else [])]) for o in _options("player")]
+           + [("train", [f"logger={o}"]) for o in _options("logger")]
+           + [("train", [f"callbacks={o}"]) for o in _options("callbacks")]
+           + [("train", [f"launcher={o}"]) for o in _options("launcher") if o != "slurm"]
+           + [("train", [f"game={g}", "budget=cpu"]) for g in _options("game")]
+           + [("train", ["budget=sweep_cpu"]), ("train", ["game=Pong", "model=cnn"]),
+              ("train", ["player.policy=sample", "player.temperature=0.5"]),
+              ("generate", ["player.policy=epsilon"]), ("identify", []), ("identify", ["experiment=quick"]),
+              ("evaluate", []), ("synthesize", ["ckpt=embedded"]), ("generate", [])])
+
+
+@pytest.mark.parametrize(("command", "overrides"), SHIPPED, ids=[f"{c}:{' '.join(o)}" for c, o in SHIPPED])
+def test_every_shipped_option_fits_the_schema(command, overrides, tmp_path):
+    from bc_lightning.config_schema import validate
+
+    with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+        cfg = compose(_CONFIGS.get(command, command), overrides=[f"paths.output_dir={tmp_path}", *overrides])
+    validate(cfg, _CONFIGS.get(command, command))
+
+
+def test_a_schema_is_registered_in_hydras_config_store_per_command():
+    from hydra.core.config_store import ConfigStore
+
+    from bc_lightning.config_schema import SCHEMAS
+
+    stored = ConfigStore.instance().list("")
+    assert {f"{c}_schema.yaml" for c in SCHEMAS} <= set(stored)
