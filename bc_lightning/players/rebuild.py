@@ -133,56 +133,62 @@ def rebuild_sb3(z: SB3Zip) -> tuple[SB3Greedy, str]:
     normalize = obs.is_image() and bool(kwargs.get("normalize_images", True))
     keys = _Keys(z.state_dict)
     n = int(act.n)
-    module = z.policy_module
-
     if keys.has("q_net.") or keys.has("quantile_net."):
-        quantile = keys.has("quantile_net.")
-        name = "quantile_net" if quantile else "q_net"
-        features, dim = _extractor(keys.take(f"{name}.features_extractor."), f"{name}.features_extractor.", obs.shape, path)
-        sub = keys.take(f"{name}.{name}.")
-        sizes = _linear_stack(sub, f"{name}.{name}.", path)
-        keys.take(f"{name}_target.")  # the target network plays no part in acting
-        head = mlp(sizes, _activation(kwargs, nn.ReLU, path), last_activation=False)
-        out = sizes[-1][1] if sizes else 0
-        if not sizes or sizes[0][0] != dim or out % n or (not quantile and out != n):
-            raise _refuse(path, f"'{name}.{name}' maps {sizes[0][0] if sizes else '?'} -> {out}, but the features are {dim} "
-                                f"and the game has {n} actions")
-        if quantile and kwargs.get("n_quantiles") not in (None, out // n):
-            raise _refuse(path, f"{out} quantile outputs do not fit n_quantiles={kwargs['n_quantiles']} x {n} actions")
-        _load_seq(head, sub)
-        kind, algo = ("quantile", "qrdqn") if quantile else ("q", "dqn")
-        expect_module = "qrdqn" if quantile else "dqn"
+        features, head, kind, algo, expect_module = _value_head(keys, kwargs, obs, n, path)
     elif keys.has("action_net."):
-        pi_prefix = "pi_features_extractor." if keys.has("pi_features_extractor.") else "features_extractor."
-        features, dim = _extractor(keys.take(pi_prefix), pi_prefix, obs.shape, path)
-        for critic in ("features_extractor.", "vf_features_extractor.", "mlp_extractor.value_net.", "value_net."):
-            keys.take(critic)  # the critic plays no part in acting
-        act_fn = _activation(kwargs, nn.Tanh, path)
-        parts: list[nn.Module] = []
-        last = dim
-        for part in ("mlp_extractor.shared_net.", "mlp_extractor.policy_net."):
-            sub = keys.take(part)
-            sizes = _linear_stack(sub, part, path) if sub else []
-            if sizes and sizes[0][0] != last:
-                raise _refuse(path, f"'{part}' takes {sizes[0][0]} inputs but receives {last}")
-            seq = mlp(sizes, act_fn, last_activation=True)
-            _load_seq(seq, sub)
-            parts.append(seq)
-            last = sizes[-1][1] if sizes else last
-        an = keys.take("action_net.")
-        if set(an) != {"weight", "bias"} or tuple(an["weight"].shape) != (n, last):
-            raise _refuse(path, f"'action_net' has shapes {[tuple(v.shape) for v in an.values()]}, expected ({n}, {last})")
-        action_net = nn.Linear(last, n)
-        action_net.load_state_dict(an, strict=True)
-        head = nn.Sequential(*parts, action_net)
-        kind = "actor"
-        algo = "ppo" if "clip_range" in z.data else "a2c" if "n_steps" in z.data else "actor-critic"
-        expect_module = "common"
+        features, head, kind, algo, expect_module = _actor_head(keys, kwargs, obs, n, path, z.data)
     else:
         raise _refuse(path, "its policy.pth is not a DQN, QR-DQN or actor-critic policy", keys.unused())
     if keys.unused():
         raise _refuse(path, f"its {algo} policy has weights this loader does not know", keys.unused())
+    module = z.policy_module
     if module and f".{expect_module}." not in f".{module}.":
         raise _refuse(path, f"policy_class module {module!r} does not match its weights ({algo})")
     net = SB3Greedy(kind, features, head, normalize, n).eval()
     return net, algo
+
+
+def _value_head(keys: _Keys, kwargs: dict, obs, n: int, path) -> tuple:
+    """A DQN's or QR-DQN's features and Q (or quantile) head: (features, head, kind, algo, module)."""
+    quantile = keys.has("quantile_net.")
+    name = "quantile_net" if quantile else "q_net"
+    features, dim = _extractor(keys.take(f"{name}.features_extractor."), f"{name}.features_extractor.", obs.shape, path)
+    sub = keys.take(f"{name}.{name}.")
+    sizes = _linear_stack(sub, f"{name}.{name}.", path)
+    keys.take(f"{name}_target.")  # the target network plays no part in acting
+    head = mlp(sizes, _activation(kwargs, nn.ReLU, path), last_activation=False)
+    out = sizes[-1][1] if sizes else 0
+    if not sizes or sizes[0][0] != dim or out % n or (not quantile and out != n):
+        raise _refuse(path, f"'{name}.{name}' maps {sizes[0][0] if sizes else '?'} -> {out}, but the features are {dim} "
+                            f"and the game has {n} actions")
+    if quantile and kwargs.get("n_quantiles") not in (None, out // n):
+        raise _refuse(path, f"{out} quantile outputs do not fit n_quantiles={kwargs['n_quantiles']} x {n} actions")
+    _load_seq(head, sub)
+    return (features, head, "quantile", "qrdqn", "qrdqn") if quantile else (features, head, "q", "dqn", "dqn")
+
+
+def _actor_head(keys: _Keys, kwargs: dict, obs, n: int, path, data: dict) -> tuple:
+    """A PPO's or A2C's actor: its features, latent nets and action net (the critic is dropped)."""
+    pi_prefix = "pi_features_extractor." if keys.has("pi_features_extractor.") else "features_extractor."
+    features, dim = _extractor(keys.take(pi_prefix), pi_prefix, obs.shape, path)
+    for critic in ("features_extractor.", "vf_features_extractor.", "mlp_extractor.value_net.", "value_net."):
+        keys.take(critic)  # the critic plays no part in acting
+    act_fn = _activation(kwargs, nn.Tanh, path)
+    parts: list[nn.Module] = []
+    last = dim
+    for part in ("mlp_extractor.shared_net.", "mlp_extractor.policy_net."):
+        sub = keys.take(part)
+        sizes = _linear_stack(sub, part, path) if sub else []
+        if sizes and sizes[0][0] != last:
+            raise _refuse(path, f"'{part}' takes {sizes[0][0]} inputs but receives {last}")
+        seq = mlp(sizes, act_fn, last_activation=True)
+        _load_seq(seq, sub)
+        parts.append(seq)
+        last = sizes[-1][1] if sizes else last
+    an = keys.take("action_net.")
+    if set(an) != {"weight", "bias"} or tuple(an["weight"].shape) != (n, last):
+        raise _refuse(path, f"'action_net' has shapes {[tuple(v.shape) for v in an.values()]}, expected ({n}, {last})")
+    action_net = nn.Linear(last, n)
+    action_net.load_state_dict(an, strict=True)
+    algo = "ppo" if "clip_range" in data else "a2c" if "n_steps" in data else "actor-critic"
+    return features, nn.Sequential(*parts, action_net), "actor", algo, "common"
