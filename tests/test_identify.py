@@ -249,3 +249,39 @@ def test_players_notebook_executes(trained_vs_random, monkeypatch):
     NotebookClient(book, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(REPO)}}).execute()
     printed = "".join(o.get("text", "") for c in book.cells if c.cell_type == "code" for o in c.get("outputs", []))
     assert "no pooled Combined VAE" not in printed and "no cross-imitation" not in printed
+
+
+def test_a_roster_may_hold_one_network_in_several_modes():
+    from hydra.utils import instantiate
+
+    from bc_lightning.identification.roster import RosterError, parse_roster
+
+    roster = parse_roster(["embedded", "embedded@sample", "embedded@sample:0.5", "embedded:ppo-s1-100k@epsilon:0.1"],
+                          "Breakout", 4)
+    assert [e.name for e in roster] == ["embedded", "embedded-sample-T1", "embedded-sample-T0.5",
+                                        "ppo-s1-100k-epsilon-0.1"]
+    players = [instantiate(e.config) for e in roster]
+    assert len({p.identity for p in players}) == 4, "each mode is its own player, with its own datasets"
+    assert players[1].play.policy == "sample" and players[3].play.epsilon == 0.1
+    for bad, named in (("random@sample", "no play mode"), ("embedded@boltzmann", "@boltzmann"),
+                       ("embedded@sample:0", "player.temperature=0.0")):
+        with pytest.raises(RosterError, match=named):
+            parse_roster(["embedded", bad], "Breakout", 4)
+
+
+@pytest.mark.slow
+def test_one_network_greedy_and_sampling_are_told_apart_and_the_sampler_is_scored_against_its_own_likelihood(
+        tmp_path, cache):  # noqa: F811
+    from bc_lightning.identify import identify
+
+    res = identify(_cfg(tmp_path, cache.parent, "players=[embedded,embedded@sample]", "eval.heldout.episodes=4",
+                        "identify.cross_imitation=false"))
+    greedy, sampler = res["players"]
+    assert sampler["name"] == "embedded-sample-T1" and "own_likelihood" not in greedy
+    own = sampler["own_likelihood"]
+    # The player's own log-likelihood of what it drew is the most any model of it can give on average;
+    # a one-epoch clone falls short, and the gap is their difference.
+    assert own["player_nats_per_step"] < 0 and own["gap_nats_per_step"] > 0
+    assert own["gap_nats_per_step"] == pytest.approx(own["player_nats_per_step"] - own["clone_nats_per_step"])
+    assert "its clone's" in (tmp_path / "identify.md").read_text()
+    assert res["accuracy"]["clone_selected"]["full"] >= 0.5

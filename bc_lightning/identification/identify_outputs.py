@@ -78,6 +78,13 @@ def markdown(result: dict, names: list[str]) -> str:
     for m, desc in result["methods"].items():
         lines.append(f"| {desc} | " + " | ".join(f"{100 * result['accuracy'][m][str(n)]:.1f}" for n in lengths) + " |")
     lines.append("| chance 1/K | " + " | ".join(f"{100 * result['chance']:.1f}" for _ in lengths) + " |")
+    owns = [(p["name"], p["own_likelihood"]) for p in result["players"] if p.get("own_likelihood")]
+    if owns:
+        lines += ["", "Players that sample carry their distribution π in the held-out data: each one's own "
+                      "log-likelihood of its selected actions beside its clone's (temperature-scaled), nats per step:",
+                  "", "| player | player's own | its clone's | gap |", "|---|---|---|---|"]
+        lines += [f"| {n} | {o['player_nats_per_step']:.3f} | {o['clone_nats_per_step']:.3f} | "
+                  f"{o['gap_nats_per_step']:.3f} |" for n, o in owns]
     cross = result.get("cross_imitation")
     if cross and cross.get("matrix"):
         lines += ["", "Cross-imitation: Algorithm-1 accuracy (%) of clone k (columns) when player j (rows) drives:", "",
@@ -106,6 +113,13 @@ def write_outputs(result: dict, out_dir: Path, names: list[str], game: str) -> N
                                                             "confusion at the full trajectory (clone, taken actions)",
                                                             "predicted", "true player", normalise=True),
                                               "confusion_taken.png")}
+    owns = [(p["name"], p["own_likelihood"]) for p in result["players"] if p.get("own_likelihood")]
+    if owns:
+        lines += ["", "Players that sample carry their distribution π in the held-out data: each one's own "
+                      "log-likelihood of its selected actions beside its clone's (temperature-scaled), nats per step:",
+                  "", "| player | player's own | its clone's | gap |", "|---|---|---|---|"]
+        lines += [f"| {n} | {o['player_nats_per_step']:.3f} | {o['clone_nats_per_step']:.3f} | "
+                  f"{o['gap_nats_per_step']:.3f} |" for n, o in owns]
     cross = result.get("cross_imitation")
     if cross and cross.get("matrix"):
         figs["identify/cross_imitation"] = (matrix_figure(cross["matrix"], names, "cross-imitation: Algorithm-1 accuracy",

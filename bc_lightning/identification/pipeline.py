@@ -180,6 +180,9 @@ def run_identification(cfg: DictConfig) -> dict:
     lengths = [int(n) for n in cfg.identify.lengths]
     sticky = float(Condition.from_config(cfg.eval.heldout).rules.sticky_p)
     scored = score_heldout(held, clones, lengths, sticky, na)
+    for k, own in enumerate(own_likelihood(held, clones)):
+        if own is not None:
+            per_player[k]["own_likelihood"] = own
     walls["scoring_s"] = round(time.time() - t0, 1)
     t0 = time.time()
     cross = cross_imitation(cfg, roster, clones, per_player, game, out_dir) if cfg.identify.cross_imitation else None
@@ -294,6 +297,34 @@ def score_heldout(held: list, clones: Clones, lengths: list[int], sticky: float,
             if n == FULL:
                 confusion[m] = conf.tolist()
     return {"accuracy": accuracy, "confusion": confusion, "truth": truth, "lengths": traj_len}
+
+
+def own_likelihood(held: list, clones: Clones) -> list[dict | None]:
+    """Per player whose held-out data carries π (a player that samples): how close its own clone's
+    log-likelihood of the selected actions comes to the player's own, in nats per step over all
+    its held-out steps. ``None`` for a greedy player (its own log-likelihood is 0: it drew from a one-hot)."""
+    out: list[dict | None] = []
+    for j, reader in enumerate(held):
+        if not reader.samples_actions:
+            out.append(None)
+            continue
+        own = clone = 0.0
+        steps = 0
+        for i in range(len(reader)):
+            L = int(reader.records[i]["length"])
+            if not L:
+                continue
+            obs, sel = StackDataset(reader, [i])[np.arange(L)]
+            sel = sel.numpy()
+            pi = reader.action_distribution(i).astype(np.float64)
+            # float16 on disk: a drawn action's mass is never 0, but may round below float16's range.
+            own += float(np.log(np.maximum(pi[np.arange(L), sel], 1e-12)).sum())
+            lp = log_softmax(clone_logits(clones.models[j], obs) / clones.temperatures[j])
+            clone += float(lp[np.arange(L), sel].sum())
+            steps += L
+        out.append({"player_nats_per_step": own / max(steps, 1), "clone_nats_per_step": clone / max(steps, 1),
+                    "gap_nats_per_step": (own - clone) / max(steps, 1), "steps": steps})
+    return out
 
 
 def _trajectory_scores(reader, i: int, clones: Clones, uni: list[np.ndarray], lengths: list[int], sticky: float,

@@ -9,6 +9,11 @@
 * a mapping with ``_target_`` (a player config, as in ``conf/player/``) and optionally ``name``,
   or a mapping ``{spec: <one of the above>, name: <label>}``.
 
+Any of the network players (not ``random``) may end in a play mode: ``@sample`` (its own
+distribution, T = 1), ``@sample:<T>``, ``@epsilon`` (ε = 0.05) or ``@epsilon:<ε>``, e.g.
+``embedded:ppo-s1-100k@sample``. A roster may hold one network in several modes: each is its own
+player, named with the mode (``ppo-s1-100k-sample-T1``).
+
 Each entry becomes a :class:`RosterEntry`: a unique, file-system-safe name and a Hydra player
 config, so a clone is trained by the training app with ``player=<that config>``.
 """
@@ -23,7 +28,10 @@ from pathlib import Path
 
 import numpy as np
 
-FORMS = "embedded, embedded:<variant>, hub, random, random:<seed>, file:<path to an SB3 zip or SB2 zoo .pkl>, or {_target_: ..., name: ...}"
+from bc_lightning.players.play_mode import PlayMode
+
+FORMS = ("embedded, embedded:<variant>, hub, random, random:<seed>, file:<path to an SB3 zip or SB2 zoo .pkl>, "
+         "or {_target_: ..., name: ...}; a network player may end in @sample, @sample:<T>, @epsilon or @epsilon:<eps>")
 
 
 class RosterError(ValueError):
@@ -68,6 +76,26 @@ def _safe(name: str) -> str:
 
 
 def _from_string(spec: str, game: str, n_actions: int, cache_dir: str) -> tuple[str, dict]:
+    base, at, mode = spec.partition("@")
+    name, conf = _player_spec(base, game, n_actions, cache_dir)
+    if not at:
+        return name, conf
+    if "StateRandomPlayer" in conf["_target_"]:
+        raise RosterError(f"player spec {spec!r}: the random player has no play mode; drop '@{mode}'.")
+    policy, _, param = mode.partition(":")
+    if policy not in ("sample", "epsilon"):
+        raise RosterError(f"player spec {spec!r}: '@{mode}' is not a play mode; use @sample, @sample:<T>, @epsilon "
+                          "or @epsilon:<eps>.")
+    try:
+        value = float(param) if param else None
+        play = PlayMode.from_args(policy, value if policy == "sample" else None, value if policy == "epsilon" else None)
+    except ValueError as e:
+        raise RosterError(f"player spec {spec!r}: {e}") from None
+    conf = {**conf, **play.record()}
+    return f"{name}-{play.tag()}", conf
+
+
+def _player_spec(spec: str, game: str, n_actions: int, cache_dir: str) -> tuple[str, dict]:
     kind, _, arg = spec.partition(":")
     kind = kind.strip().lower()
     if kind == "embedded" and not arg:
