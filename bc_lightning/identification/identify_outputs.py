@@ -113,13 +113,6 @@ def write_outputs(result: dict, out_dir: Path, names: list[str], game: str) -> N
                                                             "confusion at the full trajectory (clone, taken actions)",
                                                             "predicted", "true player", normalise=True),
                                               "confusion_taken.png")}
-    owns = [(p["name"], p["own_likelihood"]) for p in result["players"] if p.get("own_likelihood")]
-    if owns:
-        lines += ["", "Players that sample carry their distribution π in the held-out data: each one's own "
-                      "log-likelihood of its selected actions beside its clone's (temperature-scaled), nats per step:",
-                  "", "| player | player's own | its clone's | gap |", "|---|---|---|---|"]
-        lines += [f"| {n} | {o['player_nats_per_step']:.3f} | {o['clone_nats_per_step']:.3f} | "
-                  f"{o['gap_nats_per_step']:.3f} |" for n, o in owns]
     cross = result.get("cross_imitation")
     if cross and cross.get("matrix"):
         figs["identify/cross_imitation"] = (matrix_figure(cross["matrix"], names, "cross-imitation: Algorithm-1 accuracy",
