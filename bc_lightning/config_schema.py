@@ -175,7 +175,28 @@ class EvalConfig:
 # --- one schema per command ------------------------------------------------------------------------
 
 @dataclass
-class GenerateConfig:
+class SharedPresetKeys:
+    """Keys that the presets every command shares (``experiment=``, ``budget=``) set for training.
+    A command that does not train accepts them and leaves them unread; ``train`` types them."""
+
+    epochs: Any = None
+    trainer: Any = None
+    callbacks: Any = None
+    eval: Any = None
+    model: Any = None
+    tags: Any = None
+    run_tag: Any = None
+    torch_threads: Any = None
+    budget_name: Any = None
+    skip_missing_player: Any = None
+    optimized_metric: Any = None
+    optimized_mode: Any = None
+    sweep_name: Any = None
+    debug_mode: Any = None
+
+
+@dataclass
+class GenerateConfig(SharedPresetKeys):
     paths: PathsConfig = field(default_factory=PathsConfig)
     game: GameConfig = field(default_factory=GameConfig)
     player: Any = None

@@ -348,3 +348,14 @@ def test_a_schema_is_registered_in_hydras_config_store_per_command():
 
     stored = ConfigStore.instance().list("")
     assert {f"{c}_schema.yaml" for c in SCHEMAS} <= set(stored)
+
+
+@pytest.mark.parametrize("command", ["generate", "evaluate"])
+@pytest.mark.parametrize("preset", ["experiment=quick", "budget=cpu", "experiment=table3_cpu"])
+def test_the_shared_presets_fit_every_command(command, preset, tmp_path):
+    """experiment= and budget= set training keys too; a command that does not train accepts them."""
+    from bc_lightning.config_schema import validate
+
+    with initialize_config_dir(str(conf_dir()), version_base="1.3"):
+        cfg = compose(command, overrides=[f"paths.output_dir={tmp_path}", preset])
+    validate(cfg, command)
