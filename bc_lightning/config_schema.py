@@ -466,7 +466,9 @@ def _check_trainer(trainer: dict) -> None:
 def _build(node: DictConfig, prefix: str) -> None:
     """Instantiate the schema's dataclasses, innermost first, so each ``__post_init__`` runs and
     an error is named at its own path."""
-    for key in node:
+    # ``rules`` first: the protocol and the conditions interpolate it, and an error must name the
+    # key the user typed (rules.sticky_p), not the first place that reads it.
+    for key in sorted(node, key=lambda k: k != "rules"):
         child = node._get_node(key)
         if isinstance(child, DictConfig) and OmegaConf.get_type(child) not in (dict, None):
             _build(child, f"{prefix}{key}.")

@@ -88,7 +88,8 @@ def test_sampling_and_epsilon_distributions_are_the_players_own(sampler):
     assert greedy.act_policy(obs, keys).policy is None, "a greedy player's fast path computes no distribution"
 
 
-@pytest.mark.parametrize("mode", [{"policy": "sample"}, {"policy": "epsilon", "epsilon": 0.3}])
+@pytest.mark.parametrize("mode", [{"policy": "sample"},
+                                  pytest.param({"policy": "epsilon", "epsilon": 0.3}, marks=pytest.mark.slow)])
 def test_a_sampling_players_dataset_is_the_same_bytes_for_any_envs_and_workers(tmp_path, mode):
     files = {}
     for n_envs, workers in ((1, 0), (8, 0), (3, 2)):
