@@ -332,7 +332,22 @@ SHIPPED = ([("train", [f"experiment={o}"]) for o in _options("experiment")]
               ("evaluate", []), ("synthesize", ["ckpt=embedded"]), ("generate", [])])
 
 
-@pytest.mark.parametrize(("command", "overrides"), SHIPPED, ids=[f"{c}:{' '.join(o)}" for c, o in SHIPPED])
+def _tiered_shipped() -> list:
+    """The default tier composes the first option of each group and the cases after the groups;
+    the rest run in the slow tier."""
+    seen: set[str] = set()
+    out = []
+    for command, overrides in SHIPPED:
+        group = overrides[0].split("=")[0] if overrides else command
+        slow = group in seen and group in ("experiment", "debug", "hparams_search", "trainer", "model", "player",
+                                           "logger", "callbacks", "launcher", "game")
+        seen.add(group)
+        out.append(pytest.param(command, overrides, id=f"{command}:{' '.join(overrides)}",
+                                marks=pytest.mark.slow if slow else ()))
+    return out
+
+
+@pytest.mark.parametrize(("command", "overrides"), _tiered_shipped())
 def test_every_shipped_option_fits_the_schema(command, overrides, tmp_path):
     from bc_lightning.config_schema import validate
 
