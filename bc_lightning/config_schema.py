@@ -44,6 +44,14 @@ class Verify(enum.Enum):
     none = "none"
 
 
+class EnvBackend(enum.Enum):
+    """Which lockstep env steps the games: ``python`` (the factory's own) or ``ale_vector`` (ale-py's
+    C++ threads, refused for a game where it is not exact). Both give the same bytes."""
+
+    python = "python"
+    ale_vector = "ale_vector"
+
+
 class Source(enum.Enum):
     play = "play"          # the configured player plays the protocol here (Algorithm 1 scores the clone)
     dataset = "dataset"    # a dataset folder in the project's format (e.g. from import_atari_head)
@@ -137,6 +145,7 @@ class DataConfig:
     cache_root: str = "~/.cache/bc_lightning/datasets"
     n_envs: int = 16
     workers: int = 2
+    env_backend: EnvBackend = EnvBackend.python
     verify: Verify = Verify.full
     protocol: ProtocolConfig = field(default_factory=ProtocolConfig)
     split: SplitConfig = field(default_factory=SplitConfig)
@@ -227,6 +236,18 @@ class GenerateConfig(SharedPresetKeys):
 
     def __post_init__(self) -> None:
         require_int("trajectories", self.trajectories, 1, none_ok=True, hint=" (default: data.protocol.trajectories)")
+        check_backend_fits(self.data.env_backend, self.game.name, "data.env_backend")
+
+
+def check_backend_fits(backend: EnvBackend, game: str, key: str) -> None:
+    """``ale_vector`` only for a game where it is exact."""
+    if backend != EnvBackend.ale_vector:
+        return
+    from bc_lightning.envs_ale_vector import ALE_VECTOR_GAMES
+
+    if game not in ALE_VECTOR_GAMES:
+        raise FieldValueError(key, backend.value, f"python for {game}: the ALE vector env is exact only on "
+                                                  f"{', '.join(sorted(ALE_VECTOR_GAMES))} (README, 'Emulator backends')")
 
 
 class ExportFormat(enum.Enum):
@@ -286,6 +307,7 @@ class EvaluateConfig(GenerateConfig):
     conditions: list[str] = field(default_factory=lambda: ["interpolatory", "extrapolatory"])
     n_envs: int = 16
     workers: int = 2
+    env_backend: EnvBackend = EnvBackend.python
     force: bool = False
 
     def __post_init__(self) -> None:
@@ -349,6 +371,7 @@ class IdentifySettings:
     pooled_epochs: Optional[int] = None
     n_envs: int = 16
     workers: int = 2
+    env_backend: EnvBackend = EnvBackend.python
     force: bool = False
     pooled_model: Any = None
 

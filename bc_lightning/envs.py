@@ -19,6 +19,7 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 from functools import partial
+from collections.abc import Sequence
 from typing import Protocol, runtime_checkable
 
 import ale_py
@@ -135,6 +136,12 @@ def check_actions(game: str, n: int, selected: np.ndarray, active: np.ndarray) -
         raise ValueError(f"player returned action(s) {np.unique(selected[bad]).tolist()} outside {game}'s {n} actions")
 
 
+class EpisodeSpecLike(Protocol):
+    """What an env needs of a pending episode to choose among them: its seed."""
+
+    seed: int
+
+
 @dataclass
 class StepResult:
     """What one lockstep step returns, for the slots that were active. All arrays have shape (n_envs,).
@@ -151,6 +158,12 @@ class StepResult:
     done: np.ndarray
     truncated: np.ndarray
 
+    @classmethod
+    def empty(cls, n: int) -> StepResult:
+        """A result for ``n`` slots with none stepped: ``taken`` -1, the rest zero."""
+        return cls(taken=np.full(n, -1, np.int64), repeated=np.zeros(n, bool), reward=np.zeros(n, np.float32),
+                   lives=np.zeros(n, np.int16), done=np.zeros(n, bool), truncated=np.zeros(n, bool))
+
 
 @runtime_checkable
 class LockstepEnv(Protocol):
@@ -159,7 +172,10 @@ class LockstepEnv(Protocol):
     :class:`~bc_lightning.envs_workers.ParallelAtariVecEnv` alike.
 
     ``obs`` uint8 (n_envs, 4, 84, 84): each slot's next observation; ``active`` bool (n_envs,):
-    the slots playing a trajectory.
+    the slots playing a trajectory. :meth:`choose` picks which of the pending episodes (each with a
+    ``seed``) a free slot plays next, by index; :meth:`begin` starts it, and the slot is active
+    after :meth:`wait`, or, on an env that plays a start over several steps, after a later
+    :meth:`step`.
     """
 
     game: str
@@ -168,6 +184,8 @@ class LockstepEnv(Protocol):
     rules: EnvRules
     obs: np.ndarray
     active: np.ndarray
+
+    def choose(self, slot: int, specs: Sequence[EpisodeSpecLike]) -> int: ...
 
     def begin(self, i: int, seed: int, n_random: int = 0) -> None: ...
 
@@ -252,6 +270,10 @@ class AtariVecEnv:
         self.obs[i] = 0
         self._push(i, frame)
 
+    def choose(self, slot: int, specs: Sequence[EpisodeSpecLike]) -> int:
+        """Slots here play the pending episodes in their order: the last of ``specs`` (the queue's end)."""
+        return len(specs) - 1
+
     def begin(self, i: int, seed: int, n_random: int = 0) -> None:
         """Start a new trajectory in slot ``i`` from ``seed``, after ``n_random`` random actions."""
         if seed < 0:
@@ -280,14 +302,7 @@ class AtariVecEnv:
         selected = np.asarray(selected, dtype=np.int64)
         check_actions(self.game, self.n_actions, selected, self.active)
         n = self.n_envs
-        res = StepResult(
-            taken=np.full(n, -1, np.int64),
-            repeated=np.zeros(n, bool),
-            reward=np.zeros(n, np.float32),
-            lives=np.zeros(n, np.int16),
-            done=np.zeros(n, bool),
-            truncated=np.zeros(n, bool),
-        )
+        res = StepResult.empty(n)
         for i in np.flatnonzero(self.active):
             taken, res.repeated[i] = sticky_action(int(selected[i]), int(self._prev[i]), self._rngs[i], self.sticky_p)
             frame, reward, terminated, truncated, _ = self.envs[i].step(taken)

@@ -30,7 +30,7 @@ import subprocess
 import sys
 import tempfile
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from multiprocessing.connection import Connection
 
 import numpy as np
@@ -193,6 +193,10 @@ class ParallelAtariVecEnv:
             for _ in range(n):
                 self._recv(w)
             self._pending[w] = 0
+
+    def choose(self, slot: int, specs: Sequence) -> int:
+        """The pending episodes in their order, as :meth:`AtariVecEnv.choose`."""
+        return len(specs) - 1
 
     def begin(self, i: int, seed: int, n_random: int = 0) -> None:
         """Start a trajectory in slot ``i`` (see :meth:`AtariVecEnv.begin`); returns before it is ready."""

@@ -123,6 +123,7 @@ def evaluate_checkpoints(cfg: DictConfig) -> dict:
         if res is None:
             try:
                 res = evaluate(player, imitators, game, cond, n_envs=cfg.n_envs, workers=cfg.workers,
+                               env_backend=cfg.env_backend,
                                training_seeds=seeds, force=cfg.force, driver=cfg.eval.get("driver", "player"),
                                full_games=int(cfg.eval.get("full_games", 10)))
             except KeyboardInterrupt:

@@ -103,6 +103,88 @@ def _record_decision(ep: Episode, i: int, obs: np.ndarray | None, decision: Poli
         ep.extras[k].append(int(v[i]))
 
 
+class _Lane:
+    """One lockstep env's slots within a rollout: their episodes, the episodes begun but not yet
+    active (an env may play a start over several steps, the C++ env), and a step in flight."""
+
+    def __init__(self, env: LockstepEnv, observers: dict[str, Observer], keep_frames: bool) -> None:
+        self.env = env
+        self.observers = observers
+        self.keep_frames = keep_frames
+        self.episodes: list[Episode | None] = [None] * env.n_envs
+        self.pending: dict[int, EpisodeSpec] = {}
+        self.sent: np.ndarray | None = None  # the slots active when the step in flight was sent
+        self._result = None
+
+    def busy(self) -> bool:
+        return bool(self.env.active.any()) or bool(self.pending) or self.sent is not None
+
+    def start(self, slots, queue: list[EpisodeSpec]) -> None:
+        """Begin the next pending episodes in ``slots`` (the env picks which), then open those
+        that are active. Begin them all before reading any observation, so that worker processes
+        play their random phases side by side."""
+        for slot in slots:
+            if not queue:
+                break
+            spec = queue.pop(self.env.choose(int(slot), queue))
+            self.pending[int(slot)] = spec
+            self.env.begin(int(slot), spec.seed, spec.random_actions)
+        self.env.wait()
+        self.open_started()
+
+    def open_started(self) -> None:
+        for slot in [s for s in self.pending if self.env.active[s]]:
+            spec = self.pending.pop(slot)
+            self.episodes[slot] = Episode(spec=spec, prefix=self.env.obs[slot, :3].copy(),
+                                          extras={k: [] for k in self.observers})
+
+    def send(self, player: Player) -> None:
+        """Decide for every active slot (one batched call per player and observer) and start the step."""
+        env = self.env
+        obs = env.obs
+        active = np.flatnonzero(env.active)
+        selected = np.zeros(env.n_envs, np.int64)
+        if len(active):
+            keys = np.full((env.n_envs, 2), -1, np.int64)
+            for i in active:
+                keys[i] = (self.episodes[i].spec.seed, len(self.episodes[i].selected))
+            # Inactive slots hold stale observations; the batch keeps its size so that a slot's
+            # result never depends on how many neighbours are still playing.
+            decision = act_policy(player, obs, keys)
+            selected[:] = decision.actions
+            extra = {k: f(obs, keys) for k, f in self.observers.items()}
+            for i in active:
+                _record_decision(self.episodes[i], i, obs if self.keep_frames else None, decision, extra)
+        send = getattr(env, "send", None)
+        if send is None:
+            self._result = env.step(selected)
+        else:
+            send(selected)
+        self.sent = active
+
+    def recv(self, on_end: Callable[[Episode], None], queue: list[EpisodeSpec]) -> int:
+        """Finish the step in flight: record it, hand over the episodes that ended and start the
+        next ones in their slots. Returns the steps recorded."""
+        res = self._result if not hasattr(self.env, "recv") else self.env.recv()
+        active, self.sent, self._result = self.sent, None, None
+        ended = []
+        for i in active:
+            ep = self.episodes[i]
+            ep.taken.append(int(res.taken[i]))
+            ep.repeated.append(bool(res.repeated[i]))
+            ep.reward.append(float(res.reward[i]))
+            ep.lives.append(int(res.lives[i]))
+            if res.done[i]:
+                ep.truncated = bool(res.truncated[i])
+                self.episodes[i] = None
+                on_end(ep)
+                ended.append(int(i))
+        self.open_started()
+        if ended and queue:
+            self.start(ended, queue)
+        return len(active)
+
+
 def rollout(
     env: LockstepEnv,
     player: Player,
@@ -116,51 +198,21 @@ def rollout(
 
     Returns the number of agent steps recorded. Episodes end in any order; each depends on its
     own spec only, so the result per episode does not depend on how the queue was scheduled.
+
+    An env with ``lanes`` (:class:`~bc_lightning.envs_ale_vector.LanedAtariVecEnv`) has its slots
+    in groups that step on their own: while one lane's games are emulated (its ``send``), the
+    player decides for the next one, so the emulator threads and the player overlap.
     """
     observers = observers or {}
     queue = list(specs)[::-1]
-    episodes: list[Episode | None] = [None] * env.n_envs
+    lanes = [_Lane(e, observers, keep_frames) for e in getattr(env, "lanes", [env])]
+    for lane in lanes:
+        lane.start(range(lane.env.n_envs), queue)
     steps = 0
-
-    def start(slots: list[int]) -> None:
-        # Begin them all before reading any observation, so that worker processes play their
-        # random phases side by side.
-        specs = [queue.pop() for _ in slots[: len(queue)]]
-        for slot, spec in zip(slots, specs):
-            env.begin(slot, spec.seed, spec.random_actions)
-        env.wait()
-        for slot, spec in zip(slots, specs):
-            episodes[slot] = Episode(spec=spec, prefix=env.obs[slot, :3].copy(), extras={k: [] for k in observers})
-
-    start(list(range(env.n_envs)))
-    while env.active.any():
-        obs = env.obs
-        active = np.flatnonzero(env.active)
-        keys = np.full((env.n_envs, 2), -1, np.int64)
-        for i in active:
-            keys[i] = (episodes[i].spec.seed, len(episodes[i].selected))
-        selected = np.zeros(env.n_envs, np.int64)
-        # Inactive slots hold stale observations; the batch keeps its size so that a slot's
-        # result never depends on how many neighbours are still playing.
-        decision = act_policy(player, obs, keys)
-        selected[:] = decision.actions
-        extra = {k: f(obs, keys) for k, f in observers.items()}
-        for i in active:
-            _record_decision(episodes[i], i, obs if keep_frames else None, decision, extra)
-        res = env.step(selected)
-        steps += len(active)
-        ended = []
-        for i in active:
-            ep = episodes[i]
-            ep.taken.append(int(res.taken[i]))
-            ep.repeated.append(bool(res.repeated[i]))
-            ep.reward.append(float(res.reward[i]))
-            ep.lives.append(int(res.lives[i]))
-            if res.done[i]:
-                ep.truncated = bool(res.truncated[i])
-                episodes[i] = None
-                on_end(ep)
-                ended.append(int(i))
-        if ended and queue:
-            start(ended)
+    while any(lane.busy() for lane in lanes):
+        for lane in lanes:
+            if lane.sent is not None:
+                steps += lane.recv(on_end, queue)
+            if lane.env.active.any() or lane.pending:
+                lane.send(player)
     return steps

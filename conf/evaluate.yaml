@@ -15,6 +15,7 @@ checkpoints: []                  # imitator checkpoints of any of the three mode
 conditions: [interpolatory, extrapolatory]
 n_envs: 16
 workers: 2                       # emulator processes (0: all in this process); same results either way
+env_backend: ${data.env_backend} # the data group's emulator backend (data.env_backend)
 force: false                     # evaluate even when episode seeds overlap the training data's
 eval:
   driver: player                 # imitator: each clone plays and the player observes; adds clone_score

@@ -100,6 +100,8 @@ CATALOGUE = [
     ("synthesize", ["ckpt={ckpt}", "prior=uniform"], "uniform"),
     ("train", ["rules.sticky_p=1"], "rules.sticky_p=1"),
     ("generate", ["rules.max_steps=0"], "rules.max_steps=0"),
+    ("generate", ["data.env_backend=gpu"], "expected one of [python, ale_vector]"),
+    ("train", ["callbacks.algorithm1.env_backend=gpu"], "env_backend"),
     ("train", ["checkpoint_every_min=0"], "checkpoint_every_min=0"),
     ("train", ["checkpoint_every_min=-1"], "checkpoint_every_min=-1"),
     ("train", ["model.alpha=inf"], "model.alpha=inf"),

@@ -72,6 +72,6 @@ def build_datamodule(cfg: DictConfig, player):
     protocol = Protocol.from_config(d.protocol)
     need = trajectories_needed(protocol, d.split, d.train_trajectories)
     reader, info = ensure_dataset(cfg.game.name, player, protocol, d.cache_root, n_envs=d.n_envs,
-                                  workers=d.workers,
+                                  workers=d.workers, env_backend=d.env_backend,
                                   trajectories=need, verify=d.verify)
     return configured_datamodule(cfg, reader, base=protocol.trajectories), info

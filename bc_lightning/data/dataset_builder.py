@@ -131,6 +131,7 @@ def ensure_dataset(
     *,
     n_envs: int = 16,
     workers: int = 0,
+    env_backend: str = "python",
     trajectories: int | None = None,
     verify: str = "full",
 ) -> tuple[DatasetReader, dict]:
@@ -140,7 +141,8 @@ def ensure_dataset(
     in the manifest, but the reader does not show them.
 
     Returns ``(reader, info)``; ``info`` has the summary, whether anything was generated, the
-    steps generated, the wall time and the disk size.
+    steps generated, the wall time and the disk size. ``n_envs``, ``workers`` and ``env_backend``
+    (see :func:`~bc_lightning.vector_env.make_vec_env`) change the wall time only, never a byte.
     """
     check_game(game)
     check_player_fits(player, game, n_actions(game))
@@ -155,7 +157,8 @@ def ensure_dataset(
             raise DatasetError(
                 f"the dataset at {root} is missing or incomplete, and {root} cannot be written. Set "
                 "data.cache_root=<a writable folder> (or generate it there first).")
-        done, generated, played = _generate_missing(root, game, player, protocol, target, n_envs, workers)
+        done, generated, played = _generate_missing(root, game, player, protocol, target, n_envs, workers,
+                                                       env_backend)
         records = [done[i] for i in range(target)]
         # Committed trajectories beyond n (from a larger earlier request) stay listed.
         while len(records) in done:
@@ -188,7 +191,7 @@ def _reusable(root: Path, game: str, player: Player, n: int, verify: str) -> tup
 
 
 def _generate_missing(root: Path, game: str, player: Player, protocol: Protocol, target: int, n_envs: int,
-                      workers: int) -> tuple[dict[int, dict], int, bool]:
+                      workers: int, env_backend: str) -> tuple[dict[int, dict], int, bool]:
     """Play every trajectory below ``target`` that is not committed (or is damaged): returns the
     records of all committed trajectories, the steps generated and whether any was played."""
     done = committed_records(root)
@@ -205,7 +208,7 @@ def _generate_missing(root: Path, game: str, player: Player, protocol: Protocol,
         log.info("resuming %s: %d of %d trajectories already committed", root, len(done), target)
     generated = 0
     if todo:
-        env = make_vec_env(game, min(n_envs, len(todo)), protocol.rules, workers=workers)
+        env = make_vec_env(game, min(n_envs, len(todo)), protocol.rules, workers=workers, backend=env_backend)
         log.info("generating %d trajectories of %s with %s into %s", len(todo), game, player.name, root)
         with progress(len(todo), f"generating {game}", "trajectories") as bar:
             def commit(ep) -> None:
@@ -232,11 +235,11 @@ def _info(records: list[dict], root: Path, steps: int, wall: float, generated: b
 
 def ensure_configured_dataset(cfg: DictConfig, player: Player) -> tuple[DatasetReader, dict]:
     """:func:`ensure_dataset` with a command's settings (``game``, ``data.protocol``,
-    ``data.cache_root``, ``data.n_envs``, ``data.workers``, ``data.verify``, ``trajectories``):
+    ``data.cache_root``, ``data.n_envs``, ``data.workers``, ``data.env_backend``, ``data.verify``, ``trajectories``):
     the configured player's dataset, as ``generate`` and ``export`` get it."""
     return ensure_dataset(
         cfg.game.name, player, Protocol.from_config(cfg.data.protocol), cfg.data.cache_root,
-        n_envs=cfg.data.n_envs, workers=cfg.data.workers, trajectories=cfg.get("trajectories"), verify=cfg.data.verify,
+        n_envs=cfg.data.n_envs, workers=cfg.data.workers, env_backend=cfg.data.env_backend, trajectories=cfg.get("trajectories"), verify=cfg.data.verify,
     )
 
 

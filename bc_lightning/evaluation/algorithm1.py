@@ -163,6 +163,7 @@ def evaluate(
     *,
     n_envs: int = 16,
     workers: int = 0,
+    env_backend: str = "python",
     training_seeds: Iterable[int] = (),
     force: bool = False,
     driver: str = "player",
@@ -181,13 +182,14 @@ def evaluate(
         raise ValueError(f"eval.driver must be 'player' or 'imitator', got {driver!r}")
     if driver == "imitator":
         return _evaluate_imitator_driven(player, imitators, game, cond, full_games, n_envs=n_envs,
-                                         workers=workers, training_seeds=training_seeds, force=force)
+                                         workers=workers, env_backend=env_backend, training_seeds=training_seeds,
+                                         force=force)
     na = n_actions(game)
     _check_fits(player, imitators, game, na)
     check_seeds(cond, training_seeds, force=force)
     # The VAE imitators predict from a sampled z: each gets its own noise from (episode seed,
     # step, name), so no run setting changes a number and training's RNG is left alone.
-    env = make_vec_env(game, min(n_envs, cond.episodes), cond.protocol().rules, workers=workers)
+    env = make_vec_env(game, min(n_envs, cond.episodes), cond.protocol().rules, workers=workers, backend=env_backend)
     episodes: list[Episode] = []
     t0 = time.time()
     with progress(cond.episodes, f"Algorithm 1 {cond.name}", "episodes") as bar:
@@ -309,7 +311,7 @@ def _evaluate_imitator_driven(player: Player, imitators: Mapping[str, torch.nn.M
 
     if "player" in imitators:
         raise ValueError("an imitator may not be named 'player' when the imitator drives: rename it")
-    # ``run``: evaluate's n_envs, workers, training_seeds and force, passed on unchanged.
+    # ``run``: evaluate's n_envs, workers, env_backend, training_seeds and force, passed on unchanged.
     own = evaluate(player, {"player": PlayerAsImitator(player)}, game, cond, **run)["player"]
     scores = (lambda p: score_player(p, game, episodes=full_games, seed=cond.seed, max_steps=cond.rules.max_steps)
               if full_games else np.array([np.nan]))

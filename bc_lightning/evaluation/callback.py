@@ -16,9 +16,10 @@ from bc_lightning.evaluation.algorithm1 import (
     summary_row,
     write_per_episode_csv,
 )
-from bc_lightning.field_checks import require_int
+from bc_lightning.field_checks import FieldValueError, require_int
 from bc_lightning.games import action_labels
 from bc_lightning.players.player_interface import Player
+from bc_lightning.vector_env import BACKENDS
 
 log = logging.getLogger(__name__)
 
@@ -63,7 +64,8 @@ class Algorithm1Callback(L.Callback):
         game: the game's name.
         conditions: name -> condition config (``interpolatory``, ``extrapolatory``).
         n_envs: environments in lockstep.
-        workers: emulator worker processes (0: all in this process).
+        workers: emulator worker processes (0: all in this process), or C++ threads on ``ale_vector``.
+        env_backend: ``python`` or ``ale_vector`` (:func:`~bc_lightning.vector_env.make_vec_env`).
         every_n_epochs: also run a cheap version every N epochs (0: never), with
             ``periodic_episodes`` episodes per condition, logged under ``eval_periodic/``.
         output_dir: where the per-episode CSV and confusion PNGs go (default: the trainer's root).
@@ -77,10 +79,13 @@ class Algorithm1Callback(L.Callback):
         """The ranges of the callback's own settings (the config schema calls it first)."""
         require_int("n_envs", kw.get("n_envs", 1), 1, hint=" (environments in lockstep)")
         require_int("workers", kw.get("workers", 0), 0, hint=" (0 steps the emulators in this process)")
+        if kw.get("env_backend", "python") not in BACKENDS:
+            raise FieldValueError("env_backend", kw["env_backend"], " or ".join(BACKENDS))
         require_int("every_n_epochs", kw.get("every_n_epochs", 0), 0)
         require_int("periodic_episodes", kw.get("periodic_episodes", 1), 1)
 
-    def __init__(self, player: Player, game: str, conditions: dict, n_envs: int = 16, workers: int = 0, every_n_epochs: int = 0,
+    def __init__(self, player: Player, game: str, conditions: dict, n_envs: int = 16, workers: int = 0,
+                 env_backend: str = "python", every_n_epochs: int = 0,
                  periodic_episodes: int = 30, output_dir: str | None = None, force: bool = False,
                  driver: str = "player", full_games: int = 10) -> None:
         self.player = player
@@ -88,6 +93,7 @@ class Algorithm1Callback(L.Callback):
         self.conditions = [Condition.from_config(c) for c in conditions.values()]
         self.n_envs = n_envs
         self.workers = workers
+        self.env_backend = env_backend
         self.every_n_epochs = every_n_epochs
         self.periodic_episodes = periodic_episodes
         self.output_dir = output_dir
@@ -105,7 +111,7 @@ class Algorithm1Callback(L.Callback):
         out = {}
         for cond in conds:
             res = evaluate(self.player, {name: pl_module}, self.game, cond, n_envs=self.n_envs,
-                           workers=self.workers, training_seeds=seeds, force=self.force,
+                           workers=self.workers, env_backend=self.env_backend, training_seeds=seeds, force=self.force,
                            driver=self.driver if prefix == "eval" else "player", full_games=self.full_games)[name]
             # Periodic runs score the weights of the epoch that just ended, the last run the final ones.
             weights = "final" if prefix == "eval" else "current"

@@ -304,7 +304,7 @@ def play_heldout(cfg: DictConfig, players: list, per_player: list[dict], game: s
     for k, p in enumerate(players):
         reader, info = ensure_dataset(game, p, heldout_protocol(cfg, k), cfg.data.cache_root,
                                       n_envs=int(cfg.identify.n_envs), workers=int(cfg.identify.workers),
-                                      verify=cfg.data.verify)
+                                      env_backend=cfg.identify.env_backend, verify=cfg.data.verify)
         held.append((reader, list(range(len(reader)))))
         per_player[k]["heldout_dataset"] = info["dataset_dir"]
         per_player[k]["heldout_trajectories"] = len(reader)
@@ -409,7 +409,7 @@ def cross_imitation(cfg: DictConfig, roster: Roster, clones: Clones, per_player:
         if not got or list(got.get("clones", {})) != list(named) or got.get("condition") != condition:
             res = evaluate(p, named, game, Condition.from_config(cfg.eval.interpolatory),
                            n_envs=int(cfg.identify.n_envs), workers=int(cfg.identify.workers),
-                           training_seeds=roster.seeds, force=bool(cfg.identify.force))
+                           env_backend=cfg.identify.env_backend, training_seeds=roster.seeds, force=bool(cfg.identify.force))
             got = {"driver": e.name, "condition": condition,
                    "clones": {n: {"mean": r["mean"], "se2": r["se2"], "steps": r["steps"],
                                   "player_score_mean": r["player_score_mean"]} for n, r in res.items()}}

@@ -52,6 +52,7 @@ algorithm1:
     extrapolatory: ${eval.extrapolatory}
   n_envs: 16
   workers: 2               # emulator processes (0: all in this process)
+  env_backend: ${data.env_backend} # the data group's emulator backend (data.env_backend)
   every_n_epochs: 0        # e.g. 5: a cheap evaluation every 5 epochs
   periodic_episodes: 30
   output_dir: ${paths.output_dir}

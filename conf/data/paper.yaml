@@ -3,7 +3,8 @@ defaults:
   - /rules@_global_.rules: paper
 cache_root: ${paths.cache_dir}/datasets
 n_envs: 16            # environments stepped in lockstep during generation
-workers: 2            # emulator processes for those envs (0: all in this process); same bytes either way
+workers: 2            # emulator processes for those envs (0: all in this process), or C++ threads; same bytes either way
+env_backend: python   # or ale_vector: ale-py's C++ threads, the same bytes (README, 'Emulator backends')
 verify: full          # full: checksums on open; size: sizes only; none
 protocol:
   trajectories: 300

@@ -6,4 +6,5 @@ pooled_vae: false                  # also fit identify.pooled_model on all playe
 pooled_epochs: null                # its epochs (null: the clones' epochs); the pooled data is K times larger
 n_envs: 16                         # lockstep envs for held-out play and cross-imitation
 workers: 2                         # emulator processes (0: all in this process); same results either way
+env_backend: ${data.env_backend}   # the data group's emulator backend (data.env_backend)
 force: false                       # go on even if evaluation seeds overlap training seeds (warns loudly)
