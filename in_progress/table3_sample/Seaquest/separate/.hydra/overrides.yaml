@@ -1,6 +1,0 @@
-- model=separate
-- game=Seaquest
-- budget=cpu
-- player.policy=sample
-- callbacks.progress_bar=null
-- callbacks.algorithm1=null
