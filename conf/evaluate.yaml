@@ -30,7 +30,7 @@ hydra:
       Examples:
         python -m bc_lightning.evaluate game=Breakout checkpoints=[outputs/train/Breakout/combined/<date>/checkpoints/last.ckpt]
         python -m bc_lightning.evaluate checkpoints=[a.ckpt] conditions=[extrapolatory] eval.extrapolatory.episodes=30
-      Options: checkpoints, conditions, eval.<condition>.episodes, n_envs, workers, player, force.
+      Options: checkpoints, conditions, eval.<condition>.episodes, n_envs, workers, env_backend, player, force.
       (Hydra's full list of config groups and values follows.)
   run:
     dir: outputs/evaluate/${game.name}/${now:%Y-%m-%d_%H-%M-%S}

@@ -19,7 +19,7 @@ hydra:
       Examples:
         python -m bc_lightning.generate game=Breakout
         python -m bc_lightning.generate game=Pong data.protocol.trajectories=60 data.workers=4
-      Options: game, player, trajectories, data.protocol.*, data.n_envs, data.workers, paths.cache_dir.
+      Options: game, player, trajectories, data.protocol.*, data.n_envs, data.workers, data.env_backend, paths.cache_dir.
       (Hydra's full list of config groups and values follows.)
   run:
     dir: outputs/generate/${game.name}/${now:%Y-%m-%d_%H-%M-%S}
