@@ -294,15 +294,21 @@ HYDRA_CATALOGUE = [
     ("train", ["game=breakout"], "did you mean Breakout?"),
     ("train", ["model=combo"], "did you mean combined?"),
     ("generate", ["data.protocol.stickyp=0.1"], "did you mean data.protocol.sticky_p?"),
-    ("evaluate", ["model.lr=1,2"], "--multirun"),
-    ("train", ["model.lr=[1"], "cannot read the override"),
-    ("train", ["hydra.run.dir={file}"], "is a file, not a folder"),
-    ("generate", ["hydra.run.dir={file}/sub"], "cannot be created"),
+    # Each case starts a Python process (about 8 s on 2 cores): the rest run in the slow tier.
+    pytest.param("evaluate", ["model.lr=1,2"], "--multirun", marks=pytest.mark.slow),
+    pytest.param("train", ["model.lr=[1"], "cannot read the override", marks=pytest.mark.slow),
+    pytest.param("train", ["hydra.run.dir={file}"], "is a file, not a folder", marks=pytest.mark.slow),
+    pytest.param("generate", ["hydra.run.dir={file}/sub"], "cannot be created", marks=pytest.mark.slow),
 ]
 
 
+def _catalogue_id(case) -> str:
+    command, overrides, _ = case.values if hasattr(case, "values") else case
+    return f"{command}:{' '.join(overrides)}"
+
+
 @pytest.mark.parametrize(("command", "overrides", "named"), HYDRA_CATALOGUE,
-                         ids=[f"{c}:{' '.join(o)}" for c, o, _ in HYDRA_CATALOGUE])
+                         ids=[_catalogue_id(c) for c in HYDRA_CATALOGUE])
 def test_hydra_command_line_errors_are_one_line_exit_2(command, overrides, named, tmp_path):
     import os
     import subprocess

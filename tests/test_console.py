@@ -74,6 +74,7 @@ def test_help_starts_with_the_commands_own_usage(command, config):
     assert header.startswith(f"Usage: python -m bc_lightning.{command}") and "Examples:" in header
 
 
+@pytest.mark.slow
 def test_train_help_prints_the_usage_before_hydras_lists():
     import subprocess
 

@@ -60,7 +60,7 @@ def specs_for(n: int, base: int, randoms=(0, 3, 30)) -> list[EpisodeSpec]:
     return [EpisodeSpec(i, base + 7919 * i, randoms[i % len(randoms)]) for i in range(n)]
 
 
-@pytest.mark.parametrize("game", [pytest.param(g, marks=() if g in ("Breakout", "Seaquest") else pytest.mark.slow)
+@pytest.mark.parametrize("game", [pytest.param(g, marks=() if g == "Breakout" else pytest.mark.slow)
                                   for g in sorted(ALE_VECTOR_GAMES)])
 def test_every_exact_game_plays_the_factorys_trajectories(game):
     """More episodes than slots (so slots are reused and the env reorders the queue), random starts
@@ -162,6 +162,7 @@ class PixelSumImitator:
         return obs.long().sum(dim=(1, 2, 3)) % 4
 
 
+@pytest.mark.slow
 def test_algorithm1_gives_the_same_per_episode_results_on_both_backends(breakout_player):
     """A fixed imitator's per-episode results on both conditions, with random starts."""
     from bc_lightning.evaluation.algorithm1 import Condition, evaluate

@@ -455,6 +455,7 @@ def checkpoints(tmp_path_factory) -> dict[str, Path]:
     return out
 
 
+@pytest.mark.slow
 def test_load_from_checkpoint_in_fresh_process(checkpoints: dict[str, Path]) -> None:
     script = """
 import json, sys

@@ -99,6 +99,7 @@ def test_refreshing_two_pages_checks_both_before_writing_either(tmp_path):
     assert "**Headline**" in text and cs.is_file() and not (root / "table3.md").exists()
 
 
+@pytest.mark.slow
 def test_into_a_missing_page_is_one_line_and_writes_nothing(tmp_path):
     (tmp_path / "run").mkdir()
     r = subprocess.run([sys.executable, "-m", "bc_lightning.report", str(tmp_path / "run"), "--into",

@@ -87,6 +87,7 @@ def test_ckpt_path_last_without_a_checkpoint_fails_before_any_work(tmp_path, cac
     assert not (tmp_path / "results.json").exists()
 
 
+@pytest.mark.slow
 def test_readme_resume_of_a_folder_without_checkpoint_says_so_and_leaves_nothing(tmp_path):
     run = tmp_path / "no_such_run"
     p = subprocess.run([sys.executable, "-m", "bc_lightning.train", "experiment=quick", "ckpt_path=last",

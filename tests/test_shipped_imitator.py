@@ -97,6 +97,7 @@ def _compose(name: str, overrides: list[str]):
         return compose(name, overrides=overrides)
 
 
+@pytest.mark.slow
 def test_synthesize_runs_on_the_shipped_imitator_without_data(tmp_path, monkeypatch, card):
     """ckpt=embedded: the card's prior, no dataset looked for; the summary names the shipped file."""
     import bc_lightning.data.dataset_builder as builder

@@ -12,6 +12,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "results" / "run_table3_cpu.sh"
 
@@ -71,6 +73,7 @@ def _time(events: list[tuple], event: str, what: str) -> int:
     return t
 
 
+@pytest.mark.slow
 def test_two_games_run_as_a_pipeline_in_two_lanes(tmp_path):
     r, events = _run(tmp_path, "BeamRider", "Pong", FAKE_SECONDS_separate="2.0", FAKE_SECONDS_combined="0.3")
     assert r.returncode == 0, r.stderr
@@ -95,6 +98,7 @@ def test_two_games_run_as_a_pipeline_in_two_lanes(tmp_path):
     assert (tmp_path / "outputs/table3_cpu/Pong/clone_drives/results.json").is_file()
 
 
+@pytest.mark.slow
 def test_one_lane_runs_one_step_at_a_time_game_by_game_and_every_step(tmp_path):
     r, events = _run(tmp_path, "BeamRider", "Pong", LANES="1")
     assert r.returncode == 0, r.stderr

@@ -260,6 +260,7 @@ def test_debug_fdr_skips_algorithm1_and_the_logger(tmp_path, cache, model, one_t
     assert "debug=fdr" in res["label"] and "fast_dev_run" in res["label"]
 
 
+@pytest.mark.slow
 def test_debug_limit_is_obeyed_by_the_separate_vae(tmp_path, cache, one_torch_thread):
     from bc_lightning.train import train
 
