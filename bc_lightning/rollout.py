@@ -114,7 +114,8 @@ class _Lane:
         self.episodes: list[Episode | None] = [None] * env.n_envs
         self.pending: dict[int, EpisodeSpec] = {}
         self.sent: np.ndarray | None = None  # the slots active when the step in flight was sent
-        self._result = None
+        self._result = None  # a step's result, for an env that steps at once (no send / recv)
+        self._split = hasattr(env, "send") and hasattr(env, "recv")
 
     def busy(self) -> bool:
         return bool(self.env.active.any()) or bool(self.pending) or self.sent is not None
@@ -155,17 +156,16 @@ class _Lane:
             extra = {k: f(obs, keys) for k, f in self.observers.items()}
             for i in active:
                 _record_decision(self.episodes[i], i, obs if self.keep_frames else None, decision, extra)
-        send = getattr(env, "send", None)
-        if send is None:
-            self._result = env.step(selected)
+        if self._split:
+            env.send(selected)
         else:
-            send(selected)
+            self._result = env.step(selected)
         self.sent = active
 
     def recv(self, on_end: Callable[[Episode], None], queue: list[EpisodeSpec]) -> int:
         """Finish the step in flight: record it, hand over the episodes that ended and start the
         next ones in their slots. Returns the steps recorded."""
-        res = self._result if not hasattr(self.env, "recv") else self.env.recv()
+        res = self.env.recv() if self._split else self._result
         active, self.sent, self._result = self.sent, None, None
         ended = []
         for i in active:
