@@ -52,6 +52,9 @@ data:
   num_workers: 0
   pin_memory: false
   shuffle_seed: 0
+  source: play
+  minari_id: null
+  dataset_dir: null
 trainer:
   _target_: lightning.pytorch.Trainer
   default_root_dir: ${paths.output_dir}
@@ -142,7 +145,7 @@ eval:
   full_games: 10
 seed: 0
 epochs: 20
-ckpt_path: null
+ckpt_path: last
 checkpoint_every_min: 10
 torch_threads: 1
 tags: []

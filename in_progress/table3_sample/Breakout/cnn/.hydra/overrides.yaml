@@ -1,0 +1,6 @@
+- model=cnn
+- game=Breakout
+- budget=cpu
+- player.policy=sample
+- callbacks.progress_bar=null
+- callbacks.algorithm1=null

@@ -1,0 +1,6 @@
+- model=separate
+- game=Breakout
+- budget=cpu
+- player.policy=sample
+- callbacks.progress_bar=null
+- callbacks.algorithm1=null
