@@ -147,7 +147,7 @@ eval:
   full_games: 10
 seed: 0
 epochs: 20
-ckpt_path: null
+ckpt_path: last
 checkpoint_every_min: 10
 torch_threads: 1
 tags: []

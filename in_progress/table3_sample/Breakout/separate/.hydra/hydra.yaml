@@ -130,10 +130,11 @@ hydra:
     - player.policy=sample
     - callbacks.progress_bar=null
     - callbacks.algorithm1=null
+    - ckpt_path=last
   job:
     name: train
     chdir: false
-    override_dirname: budget=cpu,callbacks.algorithm1=null,callbacks.progress_bar=null,game=Breakout,model=separate,player.policy=sample
+    override_dirname: budget=cpu,callbacks.algorithm1=null,callbacks.progress_bar=null,ckpt_path=last,game=Breakout,model=separate,player.policy=sample
     id: ???
     num: ???
     config_name: train

@@ -4,3 +4,4 @@
 - player.policy=sample
 - callbacks.progress_bar=null
 - callbacks.algorithm1=null
+- ckpt_path=last
