@@ -236,18 +236,7 @@ class GenerateConfig(SharedPresetKeys):
 
     def __post_init__(self) -> None:
         require_int("trajectories", self.trajectories, 1, none_ok=True, hint=" (default: data.protocol.trajectories)")
-        check_backend_fits(self.data.env_backend, self.game.name, "data.env_backend")
 
-
-def check_backend_fits(backend: EnvBackend, game: str, key: str) -> None:
-    """``ale_vector`` only for a game where it is exact."""
-    if backend != EnvBackend.ale_vector:
-        return
-    from bc_lightning.envs_ale_vector import ALE_VECTOR_GAMES
-
-    if game not in ALE_VECTOR_GAMES:
-        raise FieldValueError(key, backend.value, f"python for {game}: the ALE vector env is exact only on "
-                                                  f"{', '.join(sorted(ALE_VECTOR_GAMES))} (README, 'Emulator backends')")
 
 
 class ExportFormat(enum.Enum):

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import gymnasium as gym
+from gymnasium.utils import seeding
 import numpy as np
 
 from bc_lightning.env_rules import PAPER_RULES, EnvRules, sticky_action
@@ -73,9 +74,10 @@ def first_noops(seed: int) -> int:
 
 
 def _atari_np_random(seed: int) -> np.random.Generator:
-    """The numpy RNG that ale-py's ``AtariEnv.seed_game(seed)`` gives the env (its first 32-bit word)."""
+    """The numpy RNG that ale-py's ``AtariEnv.seed_game(seed)`` gives the env: gymnasium's
+    ``seeding.np_random`` of the first 32-bit word of ``SeedSequence(seed)``."""
     np_seed, _ = np.random.SeedSequence(seed).generate_state(n_words=2)
-    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(int(np_seed))))
+    return seeding.np_random(int(np_seed))[0]
 
 
 #: How far into the queue :meth:`ThreadedAtariVecEnv.choose` looks for a trajectory that fits a slot.
@@ -127,12 +129,10 @@ class _NoopStream:
         self.peek(1)
         return self._ahead.pop(0)
 
-    def burns_until(self, k: int, limit: int = 4096) -> int:
-        """How many resets come before the first that draws ``k``."""
+    def burns_until(self, k: int, limit: int) -> int | None:
+        """How many resets come before the first that draws ``k``, if fewer than ``limit``."""
         ahead = self.peek(limit)
-        if k not in ahead:
-            raise RuntimeError(f"no reset in the next {limit} draws plays {k} no-ops")
-        return ahead.index(k)
+        return ahead.index(k) if k in ahead else None
 
 
 @dataclass
@@ -251,8 +251,9 @@ class ThreadedAtariVecEnv:
         a trace, so: as many soft resets as the slot's stream needs to reach the count, batched
         over the slots, or where that is more than :data:`MAX_SOFT_RESETS`, one seeded reset
         (a ROM reload) onto a stream that starts with the count."""
-        left = {i: self._noops[i].burns_until(k) + 1 if self._noops[i] else MAX_SOFT_RESETS + 1
-                for i, k in slots.items()}
+        burns = {i: self._noops[i].burns_until(k, MAX_SOFT_RESETS) if self._noops[i] else None
+                 for i, k in slots.items()}
+        left = {i: MAX_SOFT_RESETS + 1 if b is None else b + 1 for i, b in burns.items()}
         reload = {**(reload or {}), **{i: slots[i] for i, n in left.items() if n > MAX_SOFT_RESETS}}
         if reload or not self._reset_once:
             # ale-py's first reset must reset every env: the others get a seed of their own.
@@ -293,17 +294,22 @@ class ThreadedAtariVecEnv:
             self._fresh[i] = False
             yield ("reload", k)
         else:
-            if self._reload and self._noops[i].burns_until(k) > 0:
+            if self._reload and self._noops[i].peek(1)[0] != k:
                 raise _Replay
             yield ("reset", k)
         return self._rgb[i].copy()
 
     def _skip_step(self, i: int, action: int) -> Generator[tuple[str, int], object, _Tick]:
         """``MaxAndSkipEnv.step``: four frames of ``action``."""
-        if 0 < MAX_EPISODE_FRAMES - self._frame[i] < FRAME_SKIP:
+        if self._cut_inside_skip(i):
             raise _Replay
         tick = yield ("step", action)
         return tick
+
+    def _cut_inside_skip(self, i: int) -> bool:
+        """The ALE's frame cap falls inside slot ``i``'s next frame skip, which the C++ env would
+        play whole: the slot must be replayed to be exact."""
+        return bool(0 < MAX_EPISODE_FRAMES - self._frame[i] < FRAME_SKIP)
 
     def _life_step(self, i: int, action: int) -> Generator[tuple[str, int], object, tuple[np.ndarray, bool, bool]]:
         """``EpisodicLifeEnv.step`` over ``MaxAndSkipEnv.step``."""
@@ -465,7 +471,7 @@ class ThreadedAtariVecEnv:
         n = self.n_envs
         res = StepResult.empty(n)
         for i in [int(i) for i in np.flatnonzero(self.active)]:
-            if i not in self._replayed and 0 < MAX_EPISODE_FRAMES - self._frame[i] < FRAME_SKIP:
+            if i not in self._replayed and self._cut_inside_skip(i):
                 self._replay(i)
         cpp_slots = [int(i) for i in np.flatnonzero(self.active) if int(i) not in self._replayed]
         actions = np.zeros(n, np.int64)
