@@ -66,6 +66,21 @@ def rom_name(game: str) -> str:
     return gym.spec(env_id(game)).kwargs["game"]
 
 
+def cpp_vector_env(game: str, n_envs: int, threads: int = 1):
+    """ale-py's ``AtariVectorEnv`` on the RGB path this module builds on: four frames per step with a
+    max over the last two RGB screens, uint8 (n_envs, 1, 210, 160, 3) observations, and no rule of
+    SB3's applied in C++ (those are all applied here)."""
+    from ale_py.vector_env import AtariVectorEnv
+
+    return AtariVectorEnv(
+        rom_name(game), n_envs, num_threads=max(1, threads), grayscale=False, img_height=210, img_width=160,
+        stack_num=1, frameskip=FRAME_SKIP, maxpool=True, noop_max=_CPP_NOOP_RANGE, use_fire_reset=False,
+        episodic_life=False, reward_clipping=False, repeat_action_probability=0.0,
+        # The ALE's own cap is applied here, frame-exactly, so the C++ env must never cut an episode.
+        max_num_frames_per_episode=10**9,
+    )
+
+
 @lru_cache(maxsize=65536)
 def first_noops(seed: int) -> int:
     """The no-op count (1-30) of a trajectory's first reset in the factory: SB3's ``NoopResetEnv``
@@ -170,8 +185,6 @@ class ThreadedAtariVecEnv:
         to hold :attr:`obs` and :attr:`active` (a lane's part of :class:`LanedAtariVecEnv`'s)."""
         if game not in ALE_VECTOR_GAMES:
             raise ValueError(f"{game} is not exact on the ALE vector env; the exact games are {sorted(ALE_VECTOR_GAMES)}")
-        from ale_py.vector_env import AtariVectorEnv
-
         self.game = game
         self.n_envs = n_envs
         self.n_actions = n_actions(game)
@@ -180,13 +193,7 @@ class ThreadedAtariVecEnv:
         # Games whose factory reloads the ROM for every trajectory; here too (see _noop_reset).
         self._reload = game not in FAST_RESEED_GAMES
         self._fresh = np.zeros(n_envs, dtype=bool)
-        self._cpp = AtariVectorEnv(
-            rom_name(game), n_envs, num_threads=max(1, threads), grayscale=False, img_height=210, img_width=160,
-            stack_num=1, frameskip=FRAME_SKIP, maxpool=True, noop_max=_CPP_NOOP_RANGE, use_fire_reset=False,
-            episodic_life=False, reward_clipping=False, repeat_action_probability=0.0,
-            # The ALE's own cap is applied here, frame-exactly, so the C++ env must never cut an episode.
-            max_num_frames_per_episode=10**9,
-        )
+        self._cpp = cpp_vector_env(game, n_envs, threads)
         if self._cpp.single_action_space.n != self.n_actions:
             raise RuntimeError(f"ale-py's vector env gives {game} {self._cpp.single_action_space.n} actions, "
                                f"the study expects {self.n_actions}")

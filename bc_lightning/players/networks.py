@@ -94,8 +94,9 @@ class SB3Greedy(nn.Module):
         if self.kind in ("q", "quantile"):
             return out.argmax(dim=1).reshape(-1)
         # SB3 CategoricalDistribution.mode(): argmax of the normalised probabilities (not of the
-        # raw logits), so near-ties resolve exactly as SB3 resolves them.
-        return torch.distributions.Categorical(logits=out).probs.argmax(dim=1)
+        # raw logits), so near-ties resolve exactly as SB3 resolves them. The arguments' checks are
+        # skipped (they change no value), as they cost more than the head's arithmetic.
+        return torch.distributions.Categorical(logits=out, validate_args=False).probs.argmax(dim=1)
 
 
 class SB2LayerNorm(nn.Module):

@@ -110,7 +110,7 @@ def network_probs(scores: torch.Tensor, kind: str) -> torch.Tensor:
     """The network's own softmax, float32 (N, A): an actor's categorical probabilities, softmax(Q)
     for a value network."""
     if kind == "logits":
-        return torch.distributions.Categorical(logits=scores).probs
+        return torch.distributions.Categorical(logits=scores, validate_args=False).probs
     return torch.softmax(scores, dim=1)
 
 
