@@ -1,6 +1,0 @@
-- model=cnn
-- game=Breakout
-- budget=cpu
-- player.policy=sample
-- callbacks.progress_bar=null
-- callbacks.algorithm1=null

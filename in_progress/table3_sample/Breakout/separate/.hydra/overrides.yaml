@@ -1,7 +1,0 @@
-- model=separate
-- game=Breakout
-- budget=cpu
-- player.policy=sample
-- callbacks.progress_bar=null
-- callbacks.algorithm1=null
-- ckpt_path=last
