@@ -58,6 +58,15 @@ class Source(enum.Enum):
     minari = "minari"      # a local Minari dataset, converted once into the project's format
 
 
+class Targets(enum.Enum):
+    """What the imitator's prediction term learns: ``selected``, the player's selected action (the
+    paper's), or ``distribution``, the distribution the player drew it from, as recorded in the
+    dataset (soft targets: a distillation; one-hot, so the same loss, for a greedy player)."""
+
+    selected = "selected"
+    distribution = "distribution"
+
+
 class Driver(enum.Enum):
     player = "player"
     imitator = "imitator"
@@ -157,8 +166,12 @@ class DataConfig:
     source: Source = Source.play
     minari_id: Optional[str] = None
     dataset_dir: Optional[str] = None
+    targets: Targets = Targets.selected
 
     def __post_init__(self) -> None:
+        if self.targets == Targets.distribution and self.source != Source.play:
+            raise FieldValueError("targets", self.targets.value, "selected: recorded play "
+                                  f"(data.source={self.source.value}) carries no player's distribution")
         if self.source == Source.minari and not self.minari_id:
             raise FieldValueError("minari_id", self.minari_id, "a local Minari dataset's id or folder with "
                                   "data.source=minari, e.g. data.minari_id=/path/to/<dataset>")

@@ -108,6 +108,9 @@ def _training_differences(cfg) -> list[str]:
     precision = trainer.get("precision")
     if precision is not None and precision not in _FP32:
         out.append(f"precision {precision} (paper {PROTOCOL['precision']})")
+    if str((cfg.get("data") or {}).get("targets") or "selected") != "selected":
+        out.append("trained on the player's recorded action distribution, a distillation "
+                   "(data.targets=distribution; paper: the selected actions)")
     batch = (cfg.get("data") or {}).get("batch_size")
     if batch is not None and batch != PROTOCOL["batch_size"]:
         out.append(f"batch size {batch} (paper {PROTOCOL['batch_size']})")

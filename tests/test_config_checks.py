@@ -101,6 +101,8 @@ CATALOGUE = [
     ("train", ["rules.sticky_p=1"], "rules.sticky_p=1"),
     ("generate", ["rules.max_steps=0"], "rules.max_steps=0"),
     ("generate", ["data.env_backend=gpu"], "expected one of [python, ale_vector]"),
+    ("train", ["data.targets=pi"], "expected one of [selected, distribution]"),
+    ("train", ["data.source=dataset", "data.targets=distribution"], "data.targets='distribution'"),
     ("train", ["callbacks.algorithm1.env_backend=gpu"], "env_backend"),
     ("train", ["checkpoint_every_min=0"], "checkpoint_every_min=0"),
     ("train", ["checkpoint_every_min=-1"], "checkpoint_every_min=-1"),

@@ -195,3 +195,46 @@ def test_the_breakout_cards_sampling_figures_replay_exactly():
     card = json.loads(path.with_suffix(".json").read_text())
     got = sampling_scores(path, "Breakout", card["eval_episodes"], card["eval_seed"])
     assert got == card["sampling"]
+
+
+def test_soft_targets_carry_the_recorded_distribution_and_one_hot_rows_give_the_labels_loss(tmp_path, sampler):
+    from bc_lightning.data.datamodule import AtariDataModule
+    from bc_lightning.models import CNNImitator
+    from bc_lightning.models.imitator_module import prediction_target
+    from bc_lightning.models.losses import prediction_loss
+
+    protocol = Protocol(trajectories=10, conditions=((0, 3), (30, 1), (45, 1)), rules=EnvRules(max_steps=60))
+    reader, _ = ensure_dataset("Breakout", sampler, protocol, tmp_path, n_envs=5)
+    dm = AtariDataModule(reader, base_trajectories=10, val_fraction=0.5, batch_size=16, targets="distribution")
+    obs, action, dist = next(iter(dm.train_dataloader()))
+    assert dist.dtype == torch.float32 and dist.shape == (len(action), 4)
+    # Each row is the recorded distribution of that very sample, and its action was drawn from it.
+    first = next(iter(dm.train_dataloader().sampler))
+    traj, step = dm.train_set.locate(np.asarray(first))
+    want = np.stack([reader.action_distribution(int(i))[t] for i, t in zip(traj, step, strict=True)])
+    np.testing.assert_array_equal(dist.numpy(), want)
+    assert (dist[torch.arange(len(action)), action] > 0).all()
+    assert len(dm.val_set[np.arange(3)]) == 2, "the sets themselves keep their pairs for every other reader"
+    assert len(next(iter(AtariDataModule(reader, base_trajectories=10, val_fraction=0.5).train_dataloader()))) == 2
+
+    logits = torch.randn(len(action), 4, generator=torch.Generator().manual_seed(0))
+    by_hand = -(dist * torch.log_softmax(logits, 1)).sum(1).mean()
+    assert prediction_loss(logits, prediction_target((obs, action, dist))).item() == pytest.approx(by_hand.item(), rel=1e-6)
+    one_hot = torch.nn.functional.one_hot(action, 4).float()
+    assert prediction_loss(logits, one_hot).item() == pytest.approx(prediction_loss(logits, action).item(), rel=1e-6)
+    model = CNNImitator(n_actions=4, game="Breakout")
+    _, _, parts = model._losses((obs, action, dist))
+    assert parts["pred"].item() == pytest.approx(prediction_loss(model(obs), dist).item(), rel=1e-6)
+    with pytest.raises(ValueError, match="targets"):
+        AtariDataModule(reader, base_trajectories=10, val_fraction=0.5, targets="pi")
+
+
+def test_soft_targets_are_named_in_the_label():
+    from omegaconf import OmegaConf
+
+    from bc_lightning.paper import protocol_deviations
+
+    base = {"data": {"targets": "selected"}, "eval": {}}
+    assert not any("targets" in d for d in protocol_deviations(OmegaConf.create(base), evaluation=False))
+    soft = OmegaConf.create({"data": {"targets": "distribution"}, "eval": {}})
+    assert any("data.targets=distribution" in d for d in protocol_deviations(soft, evaluation=False))

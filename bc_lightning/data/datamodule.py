@@ -128,6 +128,28 @@ class StackDataset(Dataset):
         return torch.from_numpy(obs), torch.from_numpy(self.actions[idx])
 
 
+class DistributionStackDataset:
+    """A :class:`StackDataset` whose batches also carry the distribution each selected action was
+    drawn from, as the dataset records it (:meth:`DatasetReader.action_distribution`):
+    ``(obs uint8 (B, 4, 84, 84), action int64 (B,), distribution float32 (B, A))``. The loaders of
+    ``targets="distribution"`` read it; the wrapped set's own batches stay pairs for every other use."""
+
+    def __init__(self, stacks: StackDataset) -> None:
+        self.stacks = stacks
+        reader, na = stacks.reader, int(stacks.reader.manifest["player"]["n_actions"])
+        self.distribution = np.concatenate(
+            [reader.action_distribution(int(i)) for i in stacks.trajectories]
+        ) if len(stacks.trajectories) else np.zeros((0, na), np.float32)
+
+    def __len__(self) -> int:
+        return len(self.stacks)
+
+    def __getitem__(self, idx) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        idx = np.atleast_1d(np.asarray(idx, np.int64))
+        obs, action = self.stacks[idx]
+        return obs, action, torch.from_numpy(self.distribution[idx])
+
+
 class BatchIndexSampler(Sampler[list[int]]):
     """Groups the indices of an inner sampler into batches; forwards ``set_epoch`` for DDP shuffling.
 
@@ -214,7 +236,9 @@ class ResumableLoader(DataLoader):
 
 
 class AtariDataModule(L.LightningDataModule):
-    """Feeds ``(obs uint8 (B, 4, 84, 84), selected action int64 (B,))`` batches.
+    """Feeds ``(obs uint8 (B, 4, 84, 84), selected action int64 (B,))`` batches, and with
+    ``targets="distribution"`` the recorded distribution of each action as a third element,
+    float32 (B, A) (:class:`DistributionStackDataset`), which the imitators then learn instead.
 
     The split is by trajectory (:func:`split_trajectories`), or for recorded play whose records
     carry a ``group`` (``split_by="group"``) by whole groups (:func:`split_groups`); the training set is the base split's
@@ -237,9 +261,13 @@ class AtariDataModule(L.LightningDataModule):
         pin_memory: bool = False,
         shuffle_seed: int = 0,
         split_by: str = "start",
+        targets: str = "selected",
     ) -> None:
         super().__init__()
+        if targets not in ("selected", "distribution"):
+            raise ValueError(f"targets must be 'selected' or 'distribution', got {targets!r}")
         self.reader = reader
+        self.targets = targets
         self.batch_size = batch_size
         self.num_workers = num_workers
         self.pin_memory = pin_memory
@@ -293,6 +321,8 @@ class AtariDataModule(L.LightningDataModule):
         return t.world_size, t.global_rank
 
     def _loader(self, ds: StackDataset, train: bool) -> DataLoader:
+        if self.targets == "distribution":
+            ds = DistributionStackDataset(ds)
         world, rank = self._world()
         if world > 1:
             inner: Sampler[int] = DistributedSampler(ds, num_replicas=world, rank=rank, shuffle=train,

@@ -46,7 +46,7 @@ def configured_datamodule(cfg: DictConfig, reader: DatasetReader, *, base: int, 
     return AtariDataModule(reader, base_trajectories=base, val_fraction=d.split.val_fraction, split_seed=d.split.seed,
                            train_trajectories=d.train_trajectories, batch_size=d.batch_size,
                            num_workers=d.num_workers, pin_memory=d.pin_memory, shuffle_seed=d.shuffle_seed,
-                           split_by=split_by)
+                           split_by=split_by, targets=str(d.get("targets") or "selected"))
 
 
 def recorded_datamodule(cfg: DictConfig) -> tuple[AtariDataModule, dict]:

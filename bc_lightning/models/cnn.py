@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from torch import Tensor
 
-from bc_lightning.models.imitator_module import Batch, ImitatorModule
+from bc_lightning.models.imitator_module import Batch, ImitatorModule, prediction_target
 from bc_lightning.models.blocks import NatureCNN, kernel_l2
 from bc_lightning.models.losses import prediction_loss
 
@@ -34,8 +34,7 @@ class CNNImitator(ImitatorModule):
         return self.net(self.scale(obs))
 
     def _losses(self, batch: Batch) -> tuple[Tensor, Tensor, dict[str, Tensor]]:
-        obs, y = batch
-        logits = self(obs)
-        ce = prediction_loss(logits, y)
+        logits = self(batch[0])
+        ce = prediction_loss(logits, prediction_target(batch))
         l2 = self.hparams["l2"] * kernel_l2(self.net)
         return ce + l2, logits, {"pred": ce, "l2": l2}

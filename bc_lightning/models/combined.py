@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from torch import Tensor
 
-from bc_lightning.models.imitator_module import Batch, VAEImitatorModule
+from bc_lightning.models.imitator_module import Batch, VAEImitatorModule, prediction_target
 from bc_lightning.models.blocks import kernel_l2
 from bc_lightning.models.losses import kl_divergence, prediction_loss, recon_bce
 
@@ -47,13 +47,12 @@ class CombinedVAE(VAEImitatorModule):
 
     def _compute(self, batch: Batch) -> tuple[Tensor, Tensor, dict[str, Tensor], Tensor, Tensor]:
         """One batch -> (loss, logits, loss parts, scaled input x, recon logits)."""
-        obs, y = batch
-        x = self.scale(obs)
+        x = self.scale(batch[0])
         mean, logvar, z, recon_logits = self.vae_pass(x)
         logits = self.predictor(z)
         rec = recon_bce(recon_logits, x)
         kl = kl_divergence(mean, logvar)
-        ce = prediction_loss(logits, y)
+        ce = prediction_loss(logits, prediction_target(batch))
         l2 = self.hparams["l2"] * kernel_l2(self.encoder, self.decoder, self.predictor)
         loss = rec + kl + self.hparams["alpha"] * ce + l2
         return loss, logits, {"recon": rec, "kl": kl, "pred": ce, "l2": l2}, x, recon_logits

@@ -1,14 +1,18 @@
 """The LightningModule base shared by the three imitators.
 
 Batches are ``(obs, action)``: obs (B, 4, 84, 84) uint8 frame stacks, action (B,) int64 the
-player's selected action. :meth:`ImitatorModule.scale` is the only place where uint8 becomes
-float32 in [0, 1]; every network block receives scaled floats.
+player's selected action; with ``data.targets=distribution`` a third element, float32 (B, A), the
+distribution the action was drawn from, which the prediction term then learns instead
+(:func:`prediction_target`); the accuracy is always that of the selected action.
+:meth:`ImitatorModule.scale` is the only place where uint8 becomes float32 in [0, 1]; every
+network block receives scaled floats.
 
 Logged metrics (``sync_dist=True``): ``train/loss``, ``train/loss_<part>``, ``train/acc`` each step
 and ``val/loss``, ``val/loss_<part>``, ``val/acc`` per validation epoch, where the parts are
 ``recon``, ``kl``, ``pred``, ``l2`` as the model has them. ``loss_pred`` is the unweighted
-cross-entropy and ``loss_l2`` the weighted term lambda * sum of squared kernels, so for the
-Combined VAE ``loss = recon + kl + alpha * pred + l2``.
+cross-entropy (with soft targets, to the recorded distribution: its entropy plus the KL) and
+``loss_l2`` the weighted term lambda * sum of squared kernels, so for the Combined VAE
+``loss = recon + kl + alpha * pred + l2``.
 """
 
 from __future__ import annotations
@@ -30,7 +34,14 @@ from bc_lightning.utils import padded_rows
 
 log = logging.getLogger(__name__)
 
-Batch = tuple[Tensor, Tensor]
+#: ``(obs, action)`` or ``(obs, action, distribution)``; see the module's docstring.
+Batch = tuple[Tensor, ...]
+
+
+def prediction_target(batch: Batch) -> Tensor:
+    """What the prediction term's cross-entropy learns: the batch's recorded distribution, float32
+    (B, A), where it carries one, else its selected actions, int64 (B,)."""
+    return batch[2] if len(batch) > 2 else batch[1]
 
 ADAM_BETAS = (0.9, 0.999)
 #: Keras' Adam epsilon (PyTorch's default is 1e-8).

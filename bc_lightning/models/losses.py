@@ -57,12 +57,13 @@ def prediction_loss(logits: Tensor, actions: Tensor) -> Tensor:
 
     Args:
         logits: (N, A) float, pre-softmax action scores.
-        actions: (N,) int64 action labels in [0, A).
+        actions: (N,) int64 action labels in [0, A), or (N, A) float probabilities (soft targets:
+            the cross-entropy to that distribution, which one-hot rows make the labels' own).
 
     Returns:
         Scalar float.
     """
-    return F.cross_entropy(logits.float(), actions)
+    return F.cross_entropy(logits.float(), actions.float() if actions.is_floating_point() else actions)
 
 
 def combined_loss(

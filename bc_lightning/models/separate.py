@@ -20,7 +20,7 @@ import torch
 from lightning.pytorch.callbacks import Callback
 from torch import Tensor
 
-from bc_lightning.models.imitator_module import Batch, CosineToZero, VAEImitatorModule, make_adam
+from bc_lightning.models.imitator_module import Batch, CosineToZero, VAEImitatorModule, make_adam, prediction_target
 from bc_lightning.models.blocks import kernel_l2, sample_z
 from bc_lightning.models.losses import kl_divergence, prediction_loss, recon_bce
 
@@ -121,7 +121,7 @@ class SeparateVAE(VAEImitatorModule):
             self.decoder.zero_grad(set_to_none=True)
 
     def training_step(self, batch: Batch, batch_idx: int) -> Tensor:
-        obs, y = batch
+        obs, y = batch[0], batch[1]
         x = self.scale(obs)
         opt_vae, opt_pred = self.optimizers()
         sch_vae, sch_pred = self.lr_schedulers()
@@ -145,7 +145,7 @@ class SeparateVAE(VAEImitatorModule):
                 mean, logvar = self.encoder(x)
                 z = sample_z(mean, logvar)
             logits = self.predictor(z)
-            ce = prediction_loss(logits, y)
+            ce = prediction_loss(logits, prediction_target(batch))
             l2 = hp["pred_l2"] * kernel_l2(self.predictor)
             loss = ce + l2
             opt_pred.zero_grad()
@@ -158,14 +158,14 @@ class SeparateVAE(VAEImitatorModule):
         return loss.detach()
 
     def validation_step(self, batch: Batch, batch_idx: int) -> Tensor:
-        obs, y = batch
+        obs, y = batch[0], batch[1]
         x = self.scale(obs)
         hp = self.hparams
         mean, logvar, z, recon_logits = self.vae_pass(x)
         logits = self.predictor(z)
         rec = recon_bce(recon_logits, x)
         kl = kl_divergence(mean, logvar)
-        ce = prediction_loss(logits, y)
+        ce = prediction_loss(logits, prediction_target(batch))
         if self.stage == 1:
             l2 = hp["vae_l2"] * kernel_l2(self.encoder, self.decoder)
             loss = rec + kl + l2

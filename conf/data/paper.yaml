@@ -22,6 +22,10 @@ batch_size: 32
 num_workers: 0
 pin_memory: false
 shuffle_seed: 0
+# What the prediction term learns. selected: the player's selected action (the paper's). distribution:
+# the distribution the player drew it from, as its dataset records it (soft targets, a distillation;
+# for a greedy player one-hot, the same loss). Labelled as a departure; play recorded elsewhere has none.
+targets: selected
 # Where the play comes from. play: the configured player plays the protocol above here.
 # dataset: a folder in the project's format (import_atari_head writes them); minari: a local Minari
 # dataset (its id under $MINARI_DATASETS_PATH, or its folder), converted once into the cache. Recorded
