@@ -260,6 +260,15 @@ def test_debug_fdr_skips_algorithm1_and_the_logger(tmp_path, cache, model, one_t
     assert "debug=fdr" in res["label"] and "fast_dev_run" in res["label"]
 
 
+@pytest.mark.parametrize("model", ["combined", "separate"])
+def test_soft_targets_run_through_the_trainer_and_are_labelled(tmp_path, cache, model, one_torch_thread):
+    from bc_lightning.train import train
+
+    # The greedy session dataset: its recorded distribution is one-hot, the loader's third element.
+    res = train(_cfg(tmp_path, cache, f"model={model}", "debug=fdr", "data.targets=distribution"))
+    assert res["val_acc_final"] is not None and "data.targets=distribution" in res["label"]
+
+
 @pytest.mark.slow
 def test_debug_limit_is_obeyed_by_the_separate_vae(tmp_path, cache, one_torch_thread):
     from bc_lightning.train import train

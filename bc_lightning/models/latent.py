@@ -32,7 +32,7 @@ def latent_means(model, loader, max_samples: int | None) -> np.ndarray:
     """z_mean of training stacks: float64 (M, latent_dim)."""
     model.eval()
     out, n = [], 0
-    for obs, _ in loader:
+    for obs, *_ in loader:  # (obs, action) or (obs, action, distribution)
         mean, _ = model.encoder(model.scale(obs.to(model.device)))
         out.append(mean.double().cpu().numpy())
         n += len(obs)

@@ -36,14 +36,14 @@ NOISE_SEED = 0
 
 
 def fixed_noise_correct(model, loader, noise_seed: int = NOISE_SEED) -> tuple[int, int]:
-    """(correct, samples) of ``model``'s greedy actions over ``loader``'s ``(obs, y)`` batches.
+    """(correct, samples) of ``model``'s greedy actions over ``loader``'s ``(obs, y[, distribution])`` batches.
 
     A VAE's z is sampled with noise drawn, batch after batch, from one generator seeded
     ``noise_seed``: the same loader gives the same count on every machine and every call.
     """
     g = torch.Generator().manual_seed(noise_seed)
     correct = total = 0
-    for obs, y in loader:
+    for obs, y, *_ in loader:  # a third element, the recorded distribution, is not needed here
         noise = torch.randn(len(y), model.noise_dim, generator=g) if model.noise_dim else None
         correct += int((model.predict_actions(obs, noise) == y).sum())
         total += len(y)
