@@ -203,8 +203,8 @@ def test_soft_targets_carry_the_recorded_distribution_and_one_hot_rows_give_the_
     from bc_lightning.models.imitator_module import prediction_target
     from bc_lightning.models.losses import prediction_loss
 
-    protocol = Protocol(trajectories=10, conditions=((0, 3), (30, 1), (45, 1)), rules=EnvRules(max_steps=60))
-    reader, _ = ensure_dataset("Breakout", sampler, protocol, tmp_path, n_envs=5)
+    protocol = Protocol(trajectories=10, conditions=((0, 3), (30, 1), (45, 1)), rules=EnvRules(max_steps=40))
+    reader, _ = ensure_dataset("Breakout", sampler, protocol, tmp_path, n_envs=10)
     dm = AtariDataModule(reader, base_trajectories=10, val_fraction=0.5, batch_size=16, targets="distribution")
     obs, action, dist = next(iter(dm.train_dataloader()))
     assert dist.dtype == torch.float32 and dist.shape == (len(action), 4)

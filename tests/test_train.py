@@ -260,7 +260,7 @@ def test_debug_fdr_skips_algorithm1_and_the_logger(tmp_path, cache, model, one_t
     assert "debug=fdr" in res["label"] and "fast_dev_run" in res["label"]
 
 
-@pytest.mark.parametrize("model", ["combined", "separate"])
+@pytest.mark.parametrize("model", ["combined", pytest.param("separate", marks=pytest.mark.slow)])
 def test_soft_targets_run_through_the_trainer_and_are_labelled(tmp_path, cache, model, one_torch_thread):
     from bc_lightning.train import train
 
