@@ -7,7 +7,8 @@
 # RUN folder) after a kill. The first, smaller run was TRAJ=60 EPOCHS=6 THREADS=1
 # OUT=results/identify_breakout_modes/budget_60x6. TARGETS=distribution trains every clone on the
 # distribution its player drew each action from, as the dataset records it (a distillation; one-hot
-# for a greedy player): OUT=results/identify_breakout_modes/distilled.
+# for a greedy player): OUT=results/identify_breakout_modes/distilled, and with EPOCHS=20
+# OUT=results/identify_breakout_modes/distilled_20_epochs.
 # Usage: [TRAJ=120] [EPOCHS=8] [THREADS=2] [TARGETS=selected] [OUT=...] results/identify_breakout_modes/run.sh
 set -euo pipefail
 {
