@@ -29,6 +29,7 @@ from omegaconf.errors import ConfigKeyError, MissingMandatoryValue, OmegaConfBas
 
 from bc_lightning.data.minari_format import require_minari
 from bc_lightning.data.protocol import Protocol
+from bc_lightning.data.targets import Targets
 from bc_lightning.env_rules import PAPER_RULES, EnvRules
 from bc_lightning.cli_errors import ConfigError
 from bc_lightning.field_checks import FieldValueError, require_float, require_int
@@ -56,15 +57,6 @@ class Source(enum.Enum):
     play = "play"          # the configured player plays the protocol here (Algorithm 1 scores the clone)
     dataset = "dataset"    # a dataset folder in the project's format (e.g. from import_atari_head)
     minari = "minari"      # a local Minari dataset, converted once into the project's format
-
-
-class Targets(enum.Enum):
-    """What the imitator's prediction term learns: ``selected``, the player's selected action (the
-    paper's), or ``distribution``, the distribution the player drew it from, as recorded in the
-    dataset (soft targets: a distillation; one-hot, so the same loss, for a greedy player)."""
-
-    selected = "selected"
-    distribution = "distribution"
 
 
 class Driver(enum.Enum):

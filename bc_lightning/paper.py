@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from bc_lightning.data.targets import Targets
 from bc_lightning.env_rules import PAPER_RULES
 from bc_lightning.model_names import model_name_of
 
@@ -108,7 +109,7 @@ def _training_differences(cfg) -> list[str]:
     precision = trainer.get("precision")
     if precision is not None and precision not in _FP32:
         out.append(f"precision {precision} (paper {PROTOCOL['precision']})")
-    if str((cfg.get("data") or {}).get("targets") or "selected") != "selected":
+    if Targets.of((cfg.get("data") or {}).get("targets")) is not Targets.selected:
         out.append("trained on the player's recorded action distribution, a distillation "
                    "(data.targets=distribution; paper: the selected actions)")
     batch = (cfg.get("data") or {}).get("batch_size")

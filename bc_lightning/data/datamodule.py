@@ -11,6 +11,7 @@ import torch
 from torch.utils.data import DataLoader, Dataset, DistributedSampler, Sampler
 
 from bc_lightning.data.store import DatasetError, DatasetReader
+from bc_lightning.data.targets import Targets
 
 log = logging.getLogger(__name__)
 
@@ -132,7 +133,7 @@ class DistributionStackDataset:
     """A :class:`StackDataset` whose batches also carry the distribution each selected action was
     drawn from, as the dataset records it (:meth:`DatasetReader.action_distribution`):
     ``(obs uint8 (B, 4, 84, 84), action int64 (B,), distribution float32 (B, A))``. The loaders of
-    ``targets="distribution"`` read it; the wrapped set's own batches stay pairs for every other use."""
+    ``Targets.distribution`` read it; the wrapped set's own batches stay pairs for every other use."""
 
     def __init__(self, stacks: StackDataset) -> None:
         self.stacks = stacks
@@ -237,7 +238,7 @@ class ResumableLoader(DataLoader):
 
 class AtariDataModule(L.LightningDataModule):
     """Feeds ``(obs uint8 (B, 4, 84, 84), selected action int64 (B,))`` batches, and with
-    ``targets="distribution"`` the recorded distribution of each action as a third element,
+    ``targets=Targets.distribution`` the recorded distribution of each action as a third element,
     float32 (B, A) (:class:`DistributionStackDataset`), which the imitators then learn instead.
 
     The split is by trajectory (:func:`split_trajectories`), or for recorded play whose records
@@ -261,13 +262,11 @@ class AtariDataModule(L.LightningDataModule):
         pin_memory: bool = False,
         shuffle_seed: int = 0,
         split_by: str = "start",
-        targets: str = "selected",
+        targets: Targets | str = Targets.selected,
     ) -> None:
         super().__init__()
-        if targets not in ("selected", "distribution"):
-            raise ValueError(f"targets must be 'selected' or 'distribution', got {targets!r}")
         self.reader = reader
-        self.targets = targets
+        self.targets = Targets.of(targets)
         self.batch_size = batch_size
         self.num_workers = num_workers
         self.pin_memory = pin_memory
@@ -321,7 +320,7 @@ class AtariDataModule(L.LightningDataModule):
         return t.world_size, t.global_rank
 
     def _loader(self, ds: StackDataset, train: bool) -> DataLoader:
-        if self.targets == "distribution":
+        if self.targets is Targets.distribution:
             ds = DistributionStackDataset(ds)
         world, rank = self._world()
         if world > 1:

@@ -11,6 +11,7 @@ from bc_lightning.data.datamodule import AtariDataModule, split_trajectories
 from bc_lightning.data.dataset_builder import ensure_dataset, summarize
 from bc_lightning.data.protocol import Protocol
 from bc_lightning.data.store import DatasetReader
+from bc_lightning.data.targets import Targets
 
 
 def trajectories_needed(protocol, split_cfg, train_trajectories: int | None) -> int:
@@ -46,7 +47,7 @@ def configured_datamodule(cfg: DictConfig, reader: DatasetReader, *, base: int, 
     return AtariDataModule(reader, base_trajectories=base, val_fraction=d.split.val_fraction, split_seed=d.split.seed,
                            train_trajectories=d.train_trajectories, batch_size=d.batch_size,
                            num_workers=d.num_workers, pin_memory=d.pin_memory, shuffle_seed=d.shuffle_seed,
-                           split_by=split_by, targets=str(d.get("targets") or "selected"))
+                           split_by=split_by, targets=Targets.of(d.get("targets")))
 
 
 def recorded_datamodule(cfg: DictConfig) -> tuple[AtariDataModule, dict]:

@@ -9,6 +9,7 @@ import numpy as np
 import torch
 
 from bc_lightning.data.datamodule import AtariDataModule, StackDataset
+from bc_lightning.data.targets import Targets
 
 
 class PooledStackDataset:
@@ -43,7 +44,7 @@ class PooledDataModule(AtariDataModule):
                  pin_memory: bool = False, shuffle_seed: int = 0) -> None:
         L.LightningDataModule.__init__(self)
         self.reader = None
-        self.targets = "selected"  # the pooled VAE colours its latent space; it learns the selected actions
+        self.targets = Targets.selected  # the pooled VAE colours its latent space; it learns the selected actions
         self.batch_size, self.num_workers, self.pin_memory, self.shuffle_seed = batch_size, num_workers, pin_memory, shuffle_seed
         self.train_set = PooledStackDataset([m.train_set for m in modules])
         self.val_set = PooledStackDataset([m.val_set for m in modules])
